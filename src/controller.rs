@@ -1,0 +1,326 @@
+//! The CBF–CLF–QP of the robot (paper eqs. "obj" and "objf", SPEC §5).
+//!
+//! Variables `x = (u1, u2, delta1, delta2)`, cost `u1² + u2² + delta1² + delta2²`
+//! (`H = I`, `p0 = 1`), written for the solver as `0.5 x^T P x` with `P = 2I`.
+//! Rows, all as `A x >= b`:
+//! - the control box `|u1| <= u1_max`, `|u2| <= u2_max` (dropped by `relax_bounds`),
+//! - the speed CBFs and, for every active disk, its HOCBF (SPEC §3),
+//! - for every active obstacle of a learned type, the feasibility row
+//!   `dH/dz . z' + pH H(z) >= 0` (paper eq. "feaset", SPEC §8),
+//! - the two relaxed CLFs (SPEC §4), which the deltas can always meet.
+//!
+//! "Feasible" is decided by the QP solver with tolerance 1e-9 (SPEC §5); an
+//! infeasible QP is an outcome ([`QpOutcome::Infeasible`]), not an error.
+//! Buffers are allocated once per controller and reused on every step.
+
+use thiserror::Error;
+
+use crate::barrier::{ClfRows, Row, RowError, circle_row, speed_rows, wrap_angle};
+use crate::qp::{QpError, QpProblem, QpSolver, QpStatus};
+use crate::system::{RobotControl, RobotState};
+
+/// Control and state limits of the robot (SPEC §1).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotLimits {
+    /// Turn-rate bound `|u1| <= u1_max` in rad/s (default: 0.2).
+    pub u1_max: f64,
+    /// Acceleration bound `|u2| <= u2_max` in m/s² (default: 0.5).
+    pub u2_max: f64,
+    /// Minimum speed in m/s, enforced by a CBF (default: 0).
+    pub v_min: f64,
+    /// Maximum speed in m/s, enforced by a CBF (default: 2).
+    pub v_max: f64,
+}
+
+impl Default for RobotLimits {
+    fn default() -> Self {
+        Self {
+            u1_max: 0.2,
+            u2_max: 0.5,
+            v_min: 0.0,
+            v_max: 2.0,
+        }
+    }
+}
+
+/// Gains of the barrier and Lyapunov rows (SPEC §3, §4, §8).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// `alpha1(b) = p1 b` of the disk HOCBF (default: 2).
+    pub p1: f64,
+    /// `alpha2(psi1) = p2 psi1` of the disk HOCBF (default: 0.5).
+    pub p2: f64,
+    /// Gain of the first-order speed CBFs (default: 1).
+    pub pv: f64,
+    /// CLF rate `eps` (default: 10).
+    pub clf_eps: f64,
+    /// Distance in m below which the desired speed falls linearly to 0 (default: 10).
+    pub slow_radius: f64,
+    /// Gain `pH` of the learned feasibility row (default: 1).
+    pub p_h: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            p1: 2.0,
+            p2: 0.5,
+            pv: 1.0,
+            clf_eps: 10.0,
+            slow_radius: 10.0,
+            p_h: 1.0,
+        }
+    }
+}
+
+/// A learned hypersurface `H(z) = z^T Q z + q^T z + c` on the static-type
+/// features `z = (x - xo, y - yo, wrap(θ), v)` (SPEC §7–8).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Quadratic4 {
+    /// Symmetric `Q`.
+    #[serde(rename = "Q")]
+    pub q_mat: [[f64; 4]; 4],
+    /// Linear term `q`.
+    #[serde(rename = "q")]
+    pub q_vec: [f64; 4],
+    /// Constant `c`.
+    pub c: f64,
+}
+
+impl Quadratic4 {
+    /// `H(z)` and `dH/dz = 2 Q z + q` (with `Q` symmetrised).
+    pub fn value_gradient(&self, z: &[f64; 4]) -> (f64, [f64; 4]) {
+        let mut grad = self.q_vec;
+        let mut value = self.c;
+        for i in 0..4 {
+            let mut qz = 0.0;
+            for j in 0..4 {
+                qz += 0.5 * (self.q_mat[i][j] + self.q_mat[j][i]) * z[j];
+            }
+            grad[i] += 2.0 * qz;
+            value += z[i] * (qz + self.q_vec[i]);
+        }
+        (value, grad)
+    }
+}
+
+/// Features of a robot state relative to a static obstacle's reference point.
+pub fn static_features(s: &RobotState, reference: [f64; 2]) -> [f64; 4] {
+    [
+        s[0] - reference[0],
+        s[1] - reference[1],
+        wrap_angle(s[2]),
+        s[3],
+    ]
+}
+
+/// The feasibility row of `H` at `s` (SPEC §8) and the value `H(z)`.
+///
+/// `dH/dz . z' + pH H >= 0` with `z' = (v cos θ, v sin θ, u1, u2)`.
+pub fn learned_row(h: &Quadratic4, s: &RobotState, reference: [f64; 2], p_h: f64) -> (Row, f64) {
+    let z = static_features(s, reference);
+    let (value, grad) = h.value_gradient(&z);
+    let (sin, cos) = s[2].sin_cos();
+    let row = Row {
+        a: [grad[2], grad[3]],
+        c: grad[0] * s[3] * cos + grad[1] * s[3] * sin + p_h * value,
+    };
+    (row, value)
+}
+
+/// Everything the controller needs besides the state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerSettings {
+    /// Control and speed limits.
+    pub limits: RobotLimits,
+    /// Row gains.
+    pub gains: Gains,
+    /// Drop the control box (paper Fig. 4b) (default: false).
+    pub relax_bounds: bool,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        Self {
+            limits: RobotLimits::default(),
+            gains: Gains::default(),
+            relax_bounds: false,
+        }
+    }
+}
+
+/// The result of one QP.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum QpOutcome {
+    /// The unique optimum.
+    Feasible {
+        /// Optimal control `(u1, u2)`.
+        u: RobotControl,
+        /// CLF relaxations `(delta1, delta2)`.
+        delta: [f64; 2],
+    },
+    /// No control in the box meets every hard row.
+    Infeasible,
+}
+
+impl QpOutcome {
+    /// The control, if feasible.
+    pub fn control(&self) -> Option<RobotControl> {
+        match self {
+            Self::Feasible { u, .. } => Some(*u),
+            Self::Infeasible => None,
+        }
+    }
+}
+
+/// Errors that stop a controller step (never "infeasible", which is an outcome).
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ControlError {
+    /// A disk row is undefined at the state.
+    #[error(transparent)]
+    Row(#[from] RowError),
+    /// The QP solver rejected its input.
+    #[error("QP solver: {0}")]
+    Qp(#[from] QpError),
+    /// A learned row is not finite at the state.
+    #[error("learned feasibility row is not finite at state {0:?}")]
+    LearnedNotFinite(RobotState),
+}
+
+/// A disk put into the QP: centre and safe radius.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveDisk {
+    /// Centre.
+    pub center: [f64; 2],
+    /// Safe distance `r`.
+    pub radius: f64,
+}
+
+/// A learned row put into the QP: its hypersurface and the obstacle's reference point.
+#[derive(Clone, Copy, Debug)]
+pub struct ActiveLearned<'a> {
+    /// The hypersurface.
+    pub h: &'a Quadratic4,
+    /// The obstacle reference point (the origin of its features).
+    pub reference: [f64; 2],
+}
+
+/// The robot CBF–CLF–QP with its reusable buffers.
+#[derive(Debug)]
+pub struct RobotController {
+    /// Settings in force.
+    pub settings: ControllerSettings,
+    solver: QpSolver,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    hard: Vec<Row>,
+}
+
+/// The QP Hessian `P = 2I` for `(u1, u2, delta1, delta2)`.
+const HESSIAN: [f64; 16] = [
+    2.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 2.0,
+];
+const LINEAR: [f64; 4] = [0.0; 4];
+
+impl RobotController {
+    /// A controller whose buffers hold up to `max_hard_rows` disk and learned rows
+    /// before they grow (growth happens only when more obstacles become active).
+    pub fn new(settings: ControllerSettings, max_hard_rows: usize) -> Self {
+        let rows = max_hard_rows + 8;
+        Self {
+            settings,
+            solver: QpSolver::new(4, rows),
+            a: Vec::with_capacity(4 * rows),
+            b: Vec::with_capacity(rows),
+            hard: Vec::with_capacity(rows),
+        }
+    }
+
+    /// Hard rows (speed, disks, learned) at `s`, as last built by [`Self::solve`].
+    pub fn hard_rows(&self) -> &[Row] {
+        &self.hard
+    }
+
+    /// Builds the hard rows at `s` into the internal buffer.
+    pub fn build_hard_rows(
+        &mut self,
+        s: &RobotState,
+        disks: &[ActiveDisk],
+        learned: &[ActiveLearned<'_>],
+    ) -> Result<(), ControlError> {
+        let g = self.settings.gains;
+        let lim = self.settings.limits;
+        self.hard.clear();
+        self.hard
+            .extend_from_slice(&speed_rows(s[3], lim.v_min, lim.v_max, g.pv));
+        for d in disks {
+            self.hard
+                .push(circle_row(s, d.center, d.radius, g.p1, g.p2)?.row);
+        }
+        for l in learned {
+            let (row, value) = learned_row(l.h, s, l.reference, g.p_h);
+            if !(row.c.is_finite() && row.a[0].is_finite() && row.a[1].is_finite() && value.is_finite()) {
+                return Err(ControlError::LearnedNotFinite(*s));
+            }
+            self.hard.push(row);
+        }
+        Ok(())
+    }
+
+    /// Solves the QP at `s` toward `dest` with the given active disks and learned rows.
+    pub fn solve(
+        &mut self,
+        s: &RobotState,
+        dest: [f64; 2],
+        disks: &[ActiveDisk],
+        learned: &[ActiveLearned<'_>],
+    ) -> Result<QpOutcome, ControlError> {
+        self.build_hard_rows(s, disks, learned)?;
+        self.solve_built(s, dest)
+    }
+
+    /// Solves with the hard rows already in the buffer (see [`Self::build_hard_rows`]).
+    pub fn solve_built(&mut self, s: &RobotState, dest: [f64; 2]) -> Result<QpOutcome, ControlError> {
+        let lim = self.settings.limits;
+        let g = self.settings.gains;
+        self.a.clear();
+        self.b.clear();
+        let push = |a: [f64; 4], b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
+            av.extend_from_slice(&a);
+            bv.push(b);
+        };
+        if !self.settings.relax_bounds {
+            push([1.0, 0.0, 0.0, 0.0], -lim.u1_max, &mut self.a, &mut self.b);
+            push([-1.0, 0.0, 0.0, 0.0], -lim.u1_max, &mut self.a, &mut self.b);
+            push([0.0, 1.0, 0.0, 0.0], -lim.u2_max, &mut self.a, &mut self.b);
+            push([0.0, -1.0, 0.0, 0.0], -lim.u2_max, &mut self.a, &mut self.b);
+        }
+        for r in &self.hard {
+            push([r.a[0], r.a[1], 0.0, 0.0], -r.c, &mut self.a, &mut self.b);
+        }
+        let clf = ClfRows::toward(s, dest, lim.v_max, g.slow_radius, g.clf_eps);
+        let e = clf.heading_error;
+        let ev = clf.speed_error;
+        // 2 e u1 + eps e² <= delta1  <=>  -2 e u1 + delta1 >= eps e².
+        push([-2.0 * e, 0.0, 1.0, 0.0], clf.eps * e * e, &mut self.a, &mut self.b);
+        push([0.0, -2.0 * ev, 0.0, 1.0], clf.eps * ev * ev, &mut self.a, &mut self.b);
+        let problem = QpProblem {
+            p: &HESSIAN,
+            q: &LINEAR,
+            a: &self.a,
+            b: &self.b,
+        };
+        match self.solver.solve(&problem)? {
+            QpStatus::Solved => {
+                let x = self.solver.x();
+                Ok(QpOutcome::Feasible {
+                    u: [x[0], x[1]],
+                    delta: [x[2], x[3]],
+                })
+            }
+            QpStatus::Infeasible => Ok(QpOutcome::Infeasible),
+        }
+    }
+}

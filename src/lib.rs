@@ -1,0 +1,14 @@
+//! feasible
+pub mod barrier;
+pub mod controller;
+pub mod figures;
+pub mod hocbf;
+pub mod io;
+pub mod label;
+pub mod lp2d;
+pub mod plot;
+pub mod qp;
+pub mod scenario;
+pub mod sensor;
+pub mod sim;
+pub mod system;

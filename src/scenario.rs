@@ -1,0 +1,472 @@
+//! Scenarios: TOML files that fix a map, the robot limits, gains, sensor and
+//! the learning setting (SPEC §1–8). The SPEC §7 maps ship with the crate
+//! ([`BUILTIN`]) and are selected by name; a user file works the same way.
+//!
+//! Parsing rejects unknown keys (with the TOML line), and [`Scenario::validate`]
+//! checks every number before anything runs, naming the field.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::controller::{ActiveDisk, ControllerSettings, Gains, RobotLimits};
+use crate::system::RobotState;
+
+/// The scenarios that ship with the project: `(name, TOML text)`.
+pub const BUILTIN: &[(&str, &str)] = &[
+    (
+        "robot-regular",
+        include_str!("../scenarios/robot-regular.toml"),
+    ),
+    (
+        "robot-irregular",
+        include_str!("../scenarios/robot-irregular.toml"),
+    ),
+];
+
+/// Errors loading or validating a scenario.
+#[derive(Debug, Error)]
+pub enum ScenarioError {
+    /// Neither a built-in name nor a readable file.
+    #[error("unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason})")]
+    Unknown {
+        /// What was asked for.
+        name: String,
+        /// The built-in names.
+        builtins: String,
+        /// Why the file could not be read.
+        reason: String,
+    },
+    /// TOML syntax or schema error (the message carries the line and column).
+    #[error("{source_name}: {message}")]
+    Parse {
+        /// File or built-in name.
+        source_name: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value is out of range.
+    #[error("{source_name}: field `{field}` = {value}: {expected}")]
+    Invalid {
+        /// File or built-in name.
+        source_name: String,
+        /// Dotted field path.
+        field: String,
+        /// The offending value, printed.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
+}
+
+/// One disk of an obstacle type, relative to the type's reference point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TypeDisk {
+    /// Centre relative to the reference point.
+    pub offset: [f64; 2],
+    /// Safe radius `r` (the physical disk has radius `r - sensor.margin`).
+    pub radius: f64,
+}
+
+/// An obstacle type: a geometry that can be placed anywhere (paper §III, "type").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleType {
+    /// Name used by obstacles and training.
+    pub name: String,
+    /// Its disks (one for the regular circle, two for the irregular pair).
+    pub disks: Vec<TypeDisk>,
+}
+
+/// An obstacle: a type placed at a reference point.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstaclePlacement {
+    /// Label shown on figures.
+    pub label: String,
+    /// Name of its type.
+    #[serde(rename = "type")]
+    pub type_name: String,
+    /// Reference point.
+    pub at: [f64; 2],
+}
+
+/// A test case: a destination and optionally its own start.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// Name (a–h in the paper's Fig. 6).
+    pub name: String,
+    /// Start state; the scenario's `start` when absent.
+    pub start: Option<[f64; 4]>,
+    /// Destination.
+    pub destination: [f64; 2],
+}
+
+/// The sensor of SPEC §6.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorSettings {
+    /// Half-angle of the field of view about the heading (default: π/3).
+    pub half_angle: f64,
+    /// Nominal range (default: 7 m).
+    pub range: f64,
+    /// Range drawn per step uniformly in `range ± range_jitter` (default: 0.5 m).
+    pub range_jitter: f64,
+    /// Safe radius minus physical radius (default: 1 m).
+    pub margin: f64,
+}
+
+impl Default for SensorSettings {
+    fn default() -> Self {
+        Self {
+            half_angle: std::f64::consts::FRAC_PI_3,
+            range: 7.0,
+            range_jitter: 0.5,
+            margin: 1.0,
+        }
+    }
+}
+
+/// Where and how a type is learned (SPEC §7–8).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingSpec {
+    /// Type learned.
+    #[serde(rename = "type")]
+    pub type_name: String,
+    /// Reference point at which the type is placed for sampling.
+    pub at: [f64; 2],
+    /// Label horizon `N` (1 for regular, `H_t` for irregular).
+    pub horizon: usize,
+    /// Sampling band: distance to the nearest centre.
+    pub band: [f64; 2],
+    /// Generalization band.
+    pub generalization_band: [f64; 2],
+    /// Heading range sampled.
+    pub theta: [f64; 2],
+    /// Speed range sampled.
+    pub speed: [f64; 2],
+    /// Destination the CLFs drive to while labelling; the scenario's when absent.
+    pub destination: Option<[f64; 2]>,
+}
+
+/// A scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name.
+    pub name: String,
+    /// One-line description.
+    #[serde(default)]
+    pub description: String,
+    /// Zero-order-hold step (default: 0.1 s).
+    pub dt: f64,
+    /// Final time `t_f`.
+    pub t_f: f64,
+    /// Start state `(x, y, θ, v)`.
+    pub start: [f64; 4],
+    /// Default destination.
+    pub destination: [f64; 2],
+    /// Arrival tolerance (default: 1 m).
+    pub arrival_radius: f64,
+    /// Control and speed limits.
+    pub limits: RobotLimits,
+    /// Row gains.
+    pub gains: Gains,
+    /// Sensor.
+    #[serde(default)]
+    pub sensor: SensorSettings,
+    /// Obstacle types.
+    pub types: Vec<ObstacleType>,
+    /// Obstacles on the map.
+    #[serde(default)]
+    pub obstacles: Vec<ObstaclePlacement>,
+    /// Test cases (`--all-destinations`).
+    #[serde(default)]
+    pub cases: Vec<Case>,
+    /// Learning setting.
+    pub training: Option<TrainingSpec>,
+    /// Where it was loaded from (not part of the file).
+    #[serde(skip)]
+    pub source_name: String,
+}
+
+impl Scenario {
+    /// Loads a built-in scenario by name or a TOML file by path, and validates it.
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
+        if let Some((name, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+            return Self::from_toml(text, name);
+        }
+        let path = Path::new(name_or_path);
+        match std::fs::read_to_string(path) {
+            Ok(text) => Self::from_toml(&text, name_or_path),
+            Err(e) => Err(ScenarioError::Unknown {
+                name: name_or_path.to_owned(),
+                builtins: BUILTIN
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                reason: e.to_string(),
+            }),
+        }
+    }
+
+    /// Parses and validates TOML text; `source_name` names it in errors.
+    pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            source_name: source_name.to_owned(),
+            message: e.to_string().trim_end().to_owned(),
+        })?;
+        s.source_name = source_name.to_owned();
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn invalid(&self, field: &str, value: impl std::fmt::Display, expected: &str) -> ScenarioError {
+        ScenarioError::Invalid {
+            source_name: self.source_name.clone(),
+            field: field.to_owned(),
+            value: value.to_string(),
+            expected: expected.to_owned(),
+        }
+    }
+
+    /// Checks every number and reference; errors name the field.
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        let finite = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(self.invalid(field, v, "a finite number"))
+            }
+        };
+        let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            finite(field, v)?;
+            if v > 0.0 {
+                Ok(())
+            } else {
+                Err(self.invalid(field, v, "a positive number"))
+            }
+        };
+        let non_negative = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            finite(field, v)?;
+            if v >= 0.0 {
+                Ok(())
+            } else {
+                Err(self.invalid(field, v, "a number >= 0"))
+            }
+        };
+        let interval = |field: &str, r: [f64; 2]| -> Result<(), ScenarioError> {
+            finite(&format!("{field}[0]"), r[0])?;
+            finite(&format!("{field}[1]"), r[1])?;
+            if r[0] <= r[1] {
+                Ok(())
+            } else {
+                Err(self.invalid(field, format!("{r:?}"), "an interval [low, high] with low <= high"))
+            }
+        };
+        if self.name.trim().is_empty() {
+            return Err(self.invalid("name", "\"\"", "a non-empty name"));
+        }
+        positive("dt", self.dt)?;
+        positive("t_f", self.t_f)?;
+        if self.t_f < self.dt {
+            return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
+        }
+        for (i, v) in self.start.iter().enumerate() {
+            finite(&format!("start[{i}]"), *v)?;
+        }
+        finite("destination[0]", self.destination[0])?;
+        finite("destination[1]", self.destination[1])?;
+        positive("arrival_radius", self.arrival_radius)?;
+        positive("limits.u1_max", self.limits.u1_max)?;
+        positive("limits.u2_max", self.limits.u2_max)?;
+        non_negative("limits.v_min", self.limits.v_min)?;
+        positive("limits.v_max", self.limits.v_max)?;
+        if self.limits.v_min >= self.limits.v_max {
+            return Err(self.invalid("limits.v_min", self.limits.v_min, "below limits.v_max"));
+        }
+        let g = &self.gains;
+        for (field, v) in [
+            ("gains.p1", g.p1),
+            ("gains.p2", g.p2),
+            ("gains.pv", g.pv),
+            ("gains.clf_eps", g.clf_eps),
+            ("gains.slow_radius", g.slow_radius),
+            ("gains.p_h", g.p_h),
+        ] {
+            positive(field, v)?;
+        }
+        let sn = &self.sensor;
+        positive("sensor.half_angle", sn.half_angle)?;
+        if sn.half_angle > std::f64::consts::PI {
+            return Err(self.invalid("sensor.half_angle", sn.half_angle, "at most pi"));
+        }
+        positive("sensor.range", sn.range)?;
+        non_negative("sensor.range_jitter", sn.range_jitter)?;
+        if sn.range_jitter >= sn.range {
+            return Err(self.invalid("sensor.range_jitter", sn.range_jitter, "below sensor.range"));
+        }
+        non_negative("sensor.margin", sn.margin)?;
+        if self.types.is_empty() {
+            return Err(self.invalid("types", "[]", "at least one obstacle type"));
+        }
+        for (i, t) in self.types.iter().enumerate() {
+            if self.types[..i].iter().any(|o| o.name == t.name) {
+                return Err(self.invalid(&format!("types[{i}].name"), &t.name, "a unique type name"));
+            }
+            if t.disks.is_empty() {
+                return Err(self.invalid(&format!("types[{i}].disks"), "[]", "at least one disk"));
+            }
+            for (k, d) in t.disks.iter().enumerate() {
+                let f = format!("types[{i}].disks[{k}]");
+                finite(&format!("{f}.offset[0]"), d.offset[0])?;
+                finite(&format!("{f}.offset[1]"), d.offset[1])?;
+                positive(&format!("{f}.radius"), d.radius)?;
+                if d.radius <= sn.margin {
+                    return Err(self.invalid(
+                        &format!("{f}.radius"),
+                        d.radius,
+                        "larger than sensor.margin (the physical radius is radius - margin)",
+                    ));
+                }
+            }
+        }
+        for (i, o) in self.obstacles.iter().enumerate() {
+            if self.type_index(&o.type_name).is_none() {
+                return Err(self.invalid(&format!("obstacles[{i}].type"), &o.type_name, "the name of a declared type"));
+            }
+            finite(&format!("obstacles[{i}].at[0]"), o.at[0])?;
+            finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
+        }
+        for (i, c) in self.cases.iter().enumerate() {
+            if let Some(st) = c.start {
+                for (k, v) in st.iter().enumerate() {
+                    finite(&format!("cases[{i}].start[{k}]"), *v)?;
+                }
+            }
+            finite(&format!("cases[{i}].destination[0]"), c.destination[0])?;
+            finite(&format!("cases[{i}].destination[1]"), c.destination[1])?;
+        }
+        if let Some(t) = &self.training {
+            if self.type_index(&t.type_name).is_none() {
+                return Err(self.invalid("training.type", &t.type_name, "the name of a declared type"));
+            }
+            finite("training.at[0]", t.at[0])?;
+            finite("training.at[1]", t.at[1])?;
+            if t.horizon == 0 {
+                return Err(self.invalid("training.horizon", 0, "at least 1 step"));
+            }
+            interval("training.band", t.band)?;
+            non_negative("training.band[0]", t.band[0])?;
+            interval("training.generalization_band", t.generalization_band)?;
+            non_negative("training.generalization_band[0]", t.generalization_band[0])?;
+            interval("training.theta", t.theta)?;
+            interval("training.speed", t.speed)?;
+            if let Some(d) = t.destination {
+                finite("training.destination[0]", d[0])?;
+                finite("training.destination[1]", d[1])?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Index of the type called `name`.
+    pub fn type_index(&self, name: &str) -> Option<usize> {
+        self.types.iter().position(|t| t.name == name)
+    }
+
+    /// Controller settings of this scenario.
+    pub fn controller_settings(&self, relax_bounds: bool) -> ControllerSettings {
+        ControllerSettings {
+            limits: self.limits,
+            gains: self.gains,
+            relax_bounds,
+        }
+    }
+
+    /// The disks of obstacle `index` in world coordinates (safe radii).
+    pub fn obstacle_disks(&self, index: usize) -> Vec<ActiveDisk> {
+        let o = &self.obstacles[index];
+        let t = self.type_index(&o.type_name).map(|i| &self.types[i]);
+        t.map(|t| type_disks_at(t, o.at)).unwrap_or_default()
+    }
+
+    /// The start state of a case.
+    pub fn case_start(&self, case: &Case) -> RobotState {
+        case.start.unwrap_or(self.start)
+    }
+
+    /// The learning destination (SPEC §8).
+    pub fn training_destination(&self) -> Option<[f64; 2]> {
+        self.training
+            .as_ref()
+            .map(|t| t.destination.unwrap_or(self.destination))
+    }
+}
+
+/// The disks of type `t` placed at reference point `at`.
+pub fn type_disks_at(t: &ObstacleType, at: [f64; 2]) -> Vec<ActiveDisk> {
+    t.disks
+        .iter()
+        .map(|d| ActiveDisk {
+            center: [at[0] + d.offset[0], at[1] + d.offset[1]],
+            radius: d.radius,
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtins_load_and_match_spec() {
+        let s = Scenario::load("robot-regular").unwrap();
+        assert_eq!(s.limits, RobotLimits::default());
+        assert_eq!(s.gains, Gains::default());
+        assert_eq!(s.sensor, SensorSettings::default());
+        assert_eq!(s.obstacles.len(), 3);
+        assert_eq!(s.cases.len(), 8);
+        assert_eq!(s.dt, 0.1);
+        assert_eq!(s.t_f, 70.0);
+        let irr = Scenario::load("robot-irregular").unwrap();
+        let disks = irr.obstacle_disks(0);
+        assert_eq!(disks[0].center, [22.0, 28.0]);
+        assert_eq!(disks[1].center, [31.0, 19.0]);
+        assert_eq!(irr.training.as_ref().unwrap().horizon, 60);
+    }
+
+    #[test]
+    fn documented_defaults_match_spec() {
+        let g = Gains::default();
+        assert_eq!((g.p1, g.p2, g.pv, g.clf_eps, g.slow_radius, g.p_h), (2.0, 0.5, 1.0, 10.0, 10.0, 1.0));
+        let l = RobotLimits::default();
+        assert_eq!((l.u1_max, l.u2_max, l.v_min, l.v_max), (0.2, 0.5, 0.0, 2.0));
+    }
+
+    #[test]
+    fn bad_values_name_the_field() {
+        let base = BUILTIN[0].1;
+        let cases = [
+            ("dt = 0.1", "dt = -0.1", "`dt`"),
+            ("u1_max = 0.2 ", "u1_max = nan ", "limits.u1_max"),
+            ("radius = 7.0 }]", "radius = 0.0 }]", "types[0].disks[0].radius"),
+            ("v_min = 0.0", "v_min = 3.0", "limits.v_min"),
+            ("type = \"circle\"\nat = [32.0", "type = \"square\"\nat = [32.0", "obstacles[0].type"),
+        ];
+        for (from, to, field) in cases {
+            assert!(base.contains(from), "{from}");
+            let text = base.replacen(from, to, 1);
+            let err = Scenario::from_toml(&text, "x.toml").unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
+        let err = Scenario::from_toml(&format!("{base}\nbogus = 1\n"), "x.toml").unwrap_err();
+        assert!(err.to_string().contains("bogus"), "{err}");
+        assert!(Scenario::load("no-such-scenario").is_err());
+    }
+}
