@@ -218,10 +218,8 @@ pub struct RobotController {
     hard: Vec<Row>,
 }
 
-/// The QP Hessian `P = 2I` for `(u1, u2, delta1, delta2)`.
-const HESSIAN: [f64; 16] = [
-    2.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 2.0,
-];
+/// The diagonal of the QP Hessian `P = 2I` for `(u1, u2, delta1, delta2)`.
+const HESSIAN_DIAGONAL: [f64; 4] = [2.0; 4];
 const LINEAR: [f64; 4] = [0.0; 4];
 
 impl RobotController {
@@ -306,12 +304,7 @@ impl RobotController {
         // 2 e u1 + eps e² <= delta1  <=>  -2 e u1 + delta1 >= eps e².
         push([-2.0 * e, 0.0, 1.0, 0.0], clf.eps * e * e, &mut self.a, &mut self.b);
         push([0.0, -2.0 * ev, 0.0, 1.0], clf.eps * ev * ev, &mut self.a, &mut self.b);
-        let problem = QpProblem {
-            p: &HESSIAN,
-            q: &LINEAR,
-            a: &self.a,
-            b: &self.b,
-        };
+        let problem = QpProblem::diagonal(&HESSIAN_DIAGONAL, &LINEAR, &self.a, &self.b);
         match self.solver.solve(&problem)? {
             QpStatus::Solved => {
                 let x = self.solver.x();

@@ -10,5 +10,7 @@ pub mod plot;
 pub mod qp;
 pub mod scenario;
 pub mod sensor;
+pub mod learn;
 pub mod sim;
+pub mod svm;
 pub mod system;

@@ -1,33 +1,1293 @@
-//! TEMPORARY shim over Clarabel until the Goldfarb–Idnani solver lands.
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+//! Exact solver for small dense strictly convex quadratic programs.
+//!
+//! # Problem
+//!
+//! ```text
+//!     minimize    ½ xᵀ P x + qᵀ x
+//!     subject to  A x ≥ b          (row i:  aᵢ · x ≥ bᵢ,  i = 0 … m-1)
+//! ```
+//!
+//! with `x ∈ ℝⁿ`, `P ∈ ℝⁿˣⁿ` symmetric positive definite, `A ∈ ℝᵐˣⁿ` and
+//! `b ∈ ℝᵐ`. All matrices are dense and row-major. `n` is taken from `q.len()`
+//! and `m` from `b.len()`. A dense `P` is read through its lower triangle only
+//! (`P[i*n + j]` with `j ≤ i`); the caller is responsible for symmetry. A
+//! diagonal `P` can be passed as its diagonal ([`Hessian::Diagonal`]), which
+//! skips the Cholesky factorisation and is the fast path for `P = c·I`.
+//!
+//! # Method
+//!
+//! The dual active-set method of Goldfarb and Idnani ("A numerically stable
+//! dual method for solving strictly convex quadratic programs", Math.
+//! Programming 27, 1983). It starts at the unconstrained minimiser
+//! `x₀ = −P⁻¹q`, repeatedly picks the most violated row and makes it active by
+//! a sequence of *partial* steps (which drop an active row whose multiplier
+//! reaches zero) followed by a *full* step (which adds the row). The active set
+//! is kept in the factorised form `J = L⁻ᵀ Q`, `Jᵀ N = [R; 0]` (`P = L Lᵀ`,
+//! `N` the active rows), updated by Givens rotations. Every iterate is
+//! dual feasible, the objective increases monotonically, and the method
+//! terminates in finitely many steps with the exact optimum (up to rounding)
+//! or with a proof of infeasibility.
+//!
+//! Rows are normalised internally to unit Euclidean norm, so rows scaled by
+//! `1e-6` or `1e6` behave like unit rows; the reported multipliers refer to the
+//! rows as given.
+//!
+//! # Tolerances
+//!
+//! Row `i` counts as satisfied when, after normalisation
+//! (`âᵢ = aᵢ/‖aᵢ‖`, `b̂ᵢ = bᵢ/‖aᵢ‖`),
+//!
+//! ```text
+//!     âᵢ · x − b̂ᵢ ≥ −tol · max(1, |b̂ᵢ|)   ⇔   aᵢ · x − bᵢ ≥ −tol · max(‖aᵢ‖, |bᵢ|)
+//! ```
+//!
+//! with `tol = `[`QpSettings::feasibility_tol`] (default `1e-9`). For a unit
+//! row this is exactly `aᵢ·x − bᵢ ≥ −tol·max(1, |bᵢ|)`, and the test is
+//! invariant under scaling a row by a positive factor. A zero row (`aᵢ = 0`)
+//! is satisfied when `bᵢ ≤ tol` and makes the problem infeasible when
+//! `bᵢ > tol`. A row that the active rows span up to
+//! [`QpSettings::dependency_tol`] is treated as linearly dependent on them
+//! (Goldfarb–Idnani's pure dual step).
+//!
+//! # Outcomes
+//!
+//! [`QpSolver::solve`] returns `Ok(`[`QpStatus::Solved`]`)` or
+//! `Ok(`[`QpStatus::Infeasible`]`)`: infeasibility is an outcome of a valid
+//! problem, not an error, and comes with a Farkas certificate
+//! ([`QpSolver::infeasibility_certificate`]). Errors ([`QpError`]) are
+//! reserved for invalid input (wrong lengths, non-finite entries, `P` not
+//! positive definite), exceeded capacity, invalid settings, and the iteration
+//! limit, which a correct run never reaches.
+//!
+//! The solver allocates only in [`QpSolver::new`]; `solve` works in the
+//! preallocated workspace.
+//!
+//! # Example
+//!
+//! Minimise `x₁² + x₂²` subject to `x₁ + x₂ ≥ 2`: the optimum is `x = (1, 1)`
+//! with objective `2` and multiplier `2`.
+//!
+//! ```
+//! use feasible_qp::qp::{QpProblem, QpSolver, QpStatus};
+//!
+//! let p = [2.0, 0.0, 0.0, 2.0];
+//! let q = [0.0, 0.0];
+//! let a = [1.0, 1.0];
+//! let b = [2.0];
+//! let mut solver = QpSolver::new(2, 1);
+//! let status = solver.solve(&QpProblem::dense(&p, &q, &a, &b)).unwrap();
+//! assert_eq!(status, QpStatus::Solved);
+//! assert!((solver.x()[0] - 1.0).abs() < 1e-12);
+//! assert!((solver.x()[1] - 1.0).abs() < 1e-12);
+//! assert!((solver.objective() - 2.0).abs() < 1e-12);
+//! assert!((solver.multipliers()[0] - 2.0).abs() < 1e-12);
+//! assert_eq!(solver.active_set(), &[0]);
+//!
+//! // The same problem with the diagonal fast path, and an infeasible variant.
+//! let d = [2.0, 2.0];
+//! assert_eq!(solver.solve(&QpProblem::diagonal(&d, &q, &a, &b)), Ok(QpStatus::Solved));
+//! let a2 = [1.0, 1.0, -1.0, -1.0];
+//! let b2 = [2.0, -1.0]; // x₁ + x₂ ≥ 2 and x₁ + x₂ ≤ 1
+//! let mut solver = QpSolver::new(2, 2);
+//! let status = solver.solve(&QpProblem::diagonal(&d, &q, &a2, &b2)).unwrap();
+//! assert_eq!(status, QpStatus::Infeasible);
+//! ```
+
 use thiserror::Error;
 
-/// QP `min 0.5 x'Px + q'x  s.t. A x >= b`.
-pub struct QpProblem<'a> { pub p: &'a [f64], pub q: &'a [f64], pub a: &'a [f64], pub b: &'a [f64] }
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum QpStatus { Solved, Infeasible }
-#[derive(Debug, Error, Clone, PartialEq)]
-pub enum QpError { #[error("bad")] Bad }
-#[derive(Debug)]
-pub struct QpSolver { x: Vec<f64> }
-impl QpSolver {
-    pub fn new(n: usize, _m: usize) -> Self { Self { x: vec![0.0; n] } }
-    pub fn x(&self) -> &[f64] { &self.x }
-    pub fn solve(&mut self, pr: &QpProblem<'_>) -> Result<QpStatus, QpError> {
-        let n = pr.q.len(); let m = pr.b.len();
-        let mut rows = vec![]; for i in 0..n { rows.push(pr.p[i*n..(i+1)*n].to_vec()); }
-        let p = CscMatrix::from(&rows).to_triu();
-        let mut arows = vec![]; for i in 0..m { arows.push(pr.a[i*n..(i+1)*n].iter().map(|v| -v).collect::<Vec<_>>()); }
-        let a = CscMatrix::from(&arows);
-        let b: Vec<f64> = pr.b.iter().map(|v| -v).collect();
-        let cones = [NonnegativeConeT(m)];
-        let settings = DefaultSettingsBuilder::default().verbose(false).tol_gap_abs(1e-12).tol_gap_rel(1e-12).tol_feas(1e-12).build().map_err(|_| QpError::Bad)?;
-        let mut s = DefaultSolver::new(&p, pr.q, &a, &b, &cones, settings).map_err(|_| QpError::Bad)?;
-        s.solve();
-        match s.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => { self.x.copy_from_slice(&s.solution.x); Ok(QpStatus::Solved) }
-            _ => Ok(QpStatus::Infeasible),
+/// Outcome of a successful call to [`QpSolver::solve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum QpStatus {
+    /// An optimum was found; read it with [`QpSolver::x`] and friends.
+    Solved,
+    /// No `x` satisfies all rows; see [`QpSolver::infeasibility_certificate`].
+    Infeasible,
+}
+
+/// Errors reported by [`QpSolver::solve`] (and [`QpSettings::validate`]).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum QpError {
+    /// An input slice has the wrong length.
+    #[error("dimension mismatch in `{name}`: expected length {expected}, got {got}")]
+    DimensionMismatch {
+        /// Name of the offending slice (`"p"`, `"a"`).
+        name: &'static str,
+        /// Length implied by `n = q.len()` and `m = b.len()`.
+        expected: usize,
+        /// Actual length.
+        got: usize,
+    },
+    /// An input entry is NaN or infinite.
+    #[error("non-finite entry in `{name}` at (row-major) index {index}")]
+    NonFinite {
+        /// Name of the offending slice (`"p"`, `"q"`, `"a"`, `"b"`).
+        name: &'static str,
+        /// Row-major index of the first non-finite entry.
+        index: usize,
+    },
+    /// `P` is not (numerically) positive definite.
+    #[error("`p` is not positive definite: Cholesky pivot {index} is {pivot:e}")]
+    NotPositiveDefinite {
+        /// Index of the failing pivot (diagonal entry for a diagonal `P`).
+        index: usize,
+        /// Value of the failing pivot (before the square root).
+        pivot: f64,
+    },
+    /// The problem is larger than the solver's preallocated workspace.
+    #[error("capacity exceeded: problem has {requested} {what}, solver holds at most {capacity}")]
+    CapacityExceeded {
+        /// `"variables"` or `"rows"`.
+        what: &'static str,
+        /// Size of the problem.
+        requested: usize,
+        /// Capacity given to [`QpSolver::new`].
+        capacity: usize,
+    },
+    /// The iteration limit was reached; this should never happen.
+    #[error("iteration limit {limit} reached without a verdict")]
+    IterationLimit {
+        /// The limit that was in force.
+        limit: usize,
+    },
+    /// A field of [`QpSettings`] is out of range.
+    #[error("invalid setting `{name}` = {value}")]
+    InvalidSettings {
+        /// Name of the field.
+        name: &'static str,
+        /// Offending value.
+        value: f64,
+    },
+}
+
+/// Solver tolerances and limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpSettings {
+    /// Relative feasibility tolerance on normalised rows (see module docs). Default `1e-9`.
+    pub feasibility_tol: f64,
+    /// A row is linearly dependent on the active rows when its component outside their span is at most this fraction of its norm (in the `P⁻¹` metric). Default `1e-10`.
+    pub dependency_tol: f64,
+    /// Iteration limit; `None` means `10·(m+n) + 100`. Default `None`.
+    pub max_iterations: Option<usize>,
+}
+
+impl Default for QpSettings {
+    fn default() -> Self {
+        Self {
+            feasibility_tol: 1e-9,
+            dependency_tol: 1e-10,
+            max_iterations: None,
         }
+    }
+}
+
+impl QpSettings {
+    /// Checks ranges: `feasibility_tol ∈ [0, 1)`, `dependency_tol ∈ [0, 1)`,
+    /// `max_iterations ≠ Some(0)`.
+    pub fn validate(&self) -> Result<(), QpError> {
+        if !(self.feasibility_tol >= 0.0 && self.feasibility_tol < 1.0) {
+            return Err(QpError::InvalidSettings {
+                name: "feasibility_tol",
+                value: self.feasibility_tol,
+            });
+        }
+        if !(self.dependency_tol >= 0.0 && self.dependency_tol < 1.0) {
+            return Err(QpError::InvalidSettings {
+                name: "dependency_tol",
+                value: self.dependency_tol,
+            });
+        }
+        if self.max_iterations == Some(0) {
+            return Err(QpError::InvalidSettings {
+                name: "max_iterations",
+                value: 0.0,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The quadratic term `P` of a [`QpProblem`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Hessian<'a> {
+    /// Dense symmetric positive definite `P`, row-major `n·n`; only the lower triangle is read.
+    Dense(&'a [f64]),
+    /// Diagonal `P = diag(d)`, length `n`, every entry `> 0` (fast path).
+    Diagonal(&'a [f64]),
+}
+
+/// A borrowed problem instance: minimise `½xᵀPx + qᵀx` s.t. `Ax ≥ b`.
+///
+/// `n = q.len()`, `m = b.len()`, `a` is row-major `m·n`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QpProblem<'a> {
+    /// Quadratic term.
+    pub p: Hessian<'a>,
+    /// Linear term, length `n`.
+    pub q: &'a [f64],
+    /// Constraint matrix, row-major `m·n`.
+    pub a: &'a [f64],
+    /// Constraint right-hand side, length `m`.
+    pub b: &'a [f64],
+}
+
+impl<'a> QpProblem<'a> {
+    /// Problem with a dense `P` (row-major `n·n`).
+    pub fn dense(p: &'a [f64], q: &'a [f64], a: &'a [f64], b: &'a [f64]) -> Self {
+        Self {
+            p: Hessian::Dense(p),
+            q,
+            a,
+            b,
+        }
+    }
+
+    /// Problem with a diagonal `P = diag(p_diag)`.
+    pub fn diagonal(p_diag: &'a [f64], q: &'a [f64], a: &'a [f64], b: &'a [f64]) -> Self {
+        Self {
+            p: Hessian::Diagonal(p_diag),
+            q,
+            a,
+            b,
+        }
+    }
+
+    /// Number of variables `n = q.len()`.
+    pub fn num_vars(&self) -> usize {
+        self.q.len()
+    }
+
+    /// Number of rows `m = b.len()`.
+    pub fn num_rows(&self) -> usize {
+        self.b.len()
+    }
+}
+
+/// Per-row state during a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum RowState {
+    /// Regular row, currently not in the active set.
+    Inactive,
+    /// Regular row in the active set.
+    Active,
+    /// Row that is always satisfied (zero row with `b ≤ tol`, or `b̂ = −∞`).
+    Ignored,
+}
+
+/// Goldfarb–Idnani solver with preallocated workspace.
+///
+/// Create once with the largest sizes you need, then call [`solve`](Self::solve)
+/// as often as you like; results of the last call are read through the
+/// accessors.
+#[derive(Debug, Clone)]
+pub struct QpSolver {
+    max_vars: usize,
+    max_rows: usize,
+    settings: QpSettings,
+    n: usize,
+    m: usize,
+    status: Option<QpStatus>,
+    iterations: usize,
+    objective: f64,
+    n_active: usize,
+    has_certificate: bool,
+    // Per row.
+    a_hat: Vec<f64>,
+    b_hat: Vec<f64>,
+    row_norm: Vec<f64>,
+    state: Vec<RowState>,
+    lambda: Vec<f64>,
+    certificate: Vec<f64>,
+    // Per variable.
+    j: Vec<f64>,
+    r: Vec<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    rv: Vec<f64>,
+    x: Vec<f64>,
+    u: Vec<f64>,
+    active: Vec<usize>,
+    active_sorted: Vec<usize>,
+}
+
+/// Problem dimension, known at compile time ([`Fixed`]) or at run time ([`Dyn`]).
+trait Dim: Copy {
+    fn get(self) -> usize;
+}
+
+#[derive(Clone, Copy)]
+struct Fixed<const N: usize>;
+
+impl<const N: usize> Dim for Fixed<N> {
+    #[inline(always)]
+    fn get(self) -> usize {
+        N
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Dyn(usize);
+
+impl Dim for Dyn {
+    #[inline(always)]
+    fn get(self) -> usize {
+        self.0
+    }
+}
+
+#[inline(always)]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = 0.0;
+    for (x, y) in a.iter().zip(b) {
+        s += x * y;
+    }
+    s
+}
+
+/// Index of the first non-finite entry, if any (branch-free scan first).
+fn first_non_finite(v: &[f64]) -> Option<usize> {
+    const EXP: u64 = 0x7ff0_0000_0000_0000;
+    let mut bad = false;
+    for &x in v {
+        bad |= (x.to_bits() & EXP) == EXP;
+    }
+    if bad {
+        v.iter().position(|x| !x.is_finite())
+    } else {
+        None
+    }
+}
+
+/// Givens rotation `(c, s)` with `c·a + s·b = h ≥ 0`, `−s·a + c·b = 0`.
+#[inline(always)]
+fn givens(a: f64, b: f64) -> (f64, f64, f64) {
+    let h = (a * a + b * b).sqrt();
+    let h = if h.is_finite() && h > 0.0 {
+        h
+    } else {
+        a.hypot(b)
+    };
+    (a / h, b / h, h)
+}
+
+/// Rotates columns `k` and `k+1` of the column-major `n×n` matrix `m`.
+#[inline(always)]
+fn rotate_cols(m: &mut [f64], n: usize, k: usize, c: f64, s: f64) {
+    let (left, right) = m.split_at_mut((k + 1) * n);
+    let ca = &mut left[k * n..];
+    let cb = &mut right[..n];
+    for (x, y) in ca.iter_mut().zip(cb.iter_mut()) {
+        let (t1, t2) = (*x, *y);
+        *x = c * t1 + s * t2;
+        *y = c * t2 - s * t1;
+    }
+}
+
+impl QpSolver {
+    /// Creates a solver for problems with at most `max_vars` variables and
+    /// `max_rows` rows, with default settings. All workspace is allocated here.
+    pub fn new(max_vars: usize, max_rows: usize) -> Self {
+        Self::with_settings(max_vars, max_rows, QpSettings::default())
+    }
+
+    /// Like [`new`](Self::new) with explicit settings (validated at each solve).
+    pub fn with_settings(max_vars: usize, max_rows: usize, settings: QpSettings) -> Self {
+        let nn = max_vars * max_vars;
+        Self {
+            max_vars,
+            max_rows,
+            settings,
+            n: 0,
+            m: 0,
+            status: None,
+            iterations: 0,
+            objective: f64::NAN,
+            n_active: 0,
+            has_certificate: false,
+            a_hat: vec![0.0; max_rows * max_vars],
+            b_hat: vec![0.0; max_rows],
+            row_norm: vec![0.0; max_rows],
+            state: vec![RowState::Inactive; max_rows],
+            lambda: vec![0.0; max_rows],
+            certificate: vec![0.0; max_rows],
+            j: vec![0.0; nn],
+            r: vec![0.0; nn],
+            d: vec![0.0; max_vars],
+            z: vec![0.0; max_vars],
+            rv: vec![0.0; max_vars],
+            x: vec![0.0; max_vars],
+            u: vec![0.0; max_vars],
+            active: vec![0; max_vars],
+            active_sorted: vec![0; max_vars],
+        }
+    }
+
+    /// Maximum number of variables this solver accepts.
+    pub fn max_vars(&self) -> usize {
+        self.max_vars
+    }
+
+    /// Maximum number of rows this solver accepts.
+    pub fn max_rows(&self) -> usize {
+        self.max_rows
+    }
+
+    /// Current settings.
+    pub fn settings(&self) -> &QpSettings {
+        &self.settings
+    }
+
+    /// Mutable access to the settings used by subsequent solves.
+    pub fn settings_mut(&mut self) -> &mut QpSettings {
+        &mut self.settings
+    }
+
+    /// Status of the last successful [`solve`](Self::solve), `None` before the
+    /// first one or after an error.
+    pub fn status(&self) -> Option<QpStatus> {
+        self.status
+    }
+
+    /// Primal solution (length `n`) when the last status is `Solved`; after
+    /// `Infeasible`, the last (infeasible) iterate.
+    pub fn x(&self) -> &[f64] {
+        &self.x[..self.n]
+    }
+
+    /// Objective `½xᵀPx + qᵀx` at [`x`](Self::x) when `Solved`; `+∞` after
+    /// `Infeasible`; NaN before any successful solve.
+    pub fn objective(&self) -> f64 {
+        self.objective
+    }
+
+    /// Lagrange multipliers `λ ≥ 0` (length `m`, for the rows as given) when
+    /// `Solved`: `P x + q = Aᵀ λ`, `λᵢ = 0` for inactive rows. All zero after
+    /// `Infeasible`.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.lambda[..self.m]
+    }
+
+    /// Indices of the rows in the final active set, sorted ascending (at most
+    /// `n`, linearly independent). Empty after `Infeasible`.
+    pub fn active_set(&self) -> &[usize] {
+        &self.active_sorted[..self.n_active]
+    }
+
+    /// Number of Goldfarb–Idnani steps (partial, full or pure dual) taken.
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// After `Infeasible`: Farkas multipliers `y ≥ 0` (length `m`) with
+    /// `Aᵀy ≈ 0` and `bᵀy > 0`, proving that `Ax ≥ b` has no solution.
+    /// `None` otherwise (and for the pathological case of a row whose
+    /// normalised right-hand side overflows to `+∞`).
+    pub fn infeasibility_certificate(&self) -> Option<&[f64]> {
+        if self.status == Some(QpStatus::Infeasible) && self.has_certificate {
+            Some(&self.certificate[..self.m])
+        } else {
+            None
+        }
+    }
+
+    /// Solves `problem` with the current settings.
+    ///
+    /// Returns the verdict; the solution is read through the accessors.
+    /// Validation errors take precedence over an infeasibility verdict.
+    pub fn solve(&mut self, problem: &QpProblem<'_>) -> Result<QpStatus, QpError> {
+        self.status = None;
+        self.has_certificate = false;
+        self.n_active = 0;
+        self.objective = f64::NAN;
+        self.iterations = 0;
+        let result = self.solve_inner(problem);
+        if let Ok(s) = result {
+            self.status = Some(s);
+        }
+        result
+    }
+
+    fn solve_inner(&mut self, pr: &QpProblem<'_>) -> Result<QpStatus, QpError> {
+        self.settings.validate()?;
+        let n = pr.q.len();
+        let m = pr.b.len();
+        let (p_slice, p_name_len) = match pr.p {
+            Hessian::Dense(p) => (p, n * n),
+            Hessian::Diagonal(p) => (p, n),
+        };
+        if p_slice.len() != p_name_len {
+            return Err(QpError::DimensionMismatch {
+                name: "p",
+                expected: p_name_len,
+                got: p_slice.len(),
+            });
+        }
+        if pr.a.len() != m * n {
+            return Err(QpError::DimensionMismatch {
+                name: "a",
+                expected: m * n,
+                got: pr.a.len(),
+            });
+        }
+        if n > self.max_vars {
+            return Err(QpError::CapacityExceeded {
+                what: "variables",
+                requested: n,
+                capacity: self.max_vars,
+            });
+        }
+        if m > self.max_rows {
+            return Err(QpError::CapacityExceeded {
+                what: "rows",
+                requested: m,
+                capacity: self.max_rows,
+            });
+        }
+        for (name, v) in [("p", p_slice), ("q", pr.q), ("a", pr.a), ("b", pr.b)] {
+            if let Some(index) = first_non_finite(v) {
+                return Err(QpError::NonFinite { name, index });
+            }
+        }
+        self.n = n;
+        self.m = m;
+
+        self.lambda[..m].fill(0.0);
+        // Monomorphise the numerical kernels for small n (loops unroll and
+        // bounds checks disappear); larger n use the runtime-sized version.
+        match n {
+            1 => self.run(Fixed::<1>, pr),
+            2 => self.run(Fixed::<2>, pr),
+            3 => self.run(Fixed::<3>, pr),
+            4 => self.run(Fixed::<4>, pr),
+            5 => self.run(Fixed::<5>, pr),
+            6 => self.run(Fixed::<6>, pr),
+            _ => self.run(Dyn(n), pr),
+        }
+    }
+
+    fn run<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) -> Result<QpStatus, QpError> {
+        self.factor(dim, pr)?;
+        if let Some(status) = self.normalize_rows(dim, pr) {
+            self.objective = f64::INFINITY;
+            return Ok(status);
+        }
+        let status = self.iterate(dim)?;
+        match status {
+            QpStatus::Solved => self.finish_solved(dim, pr),
+            QpStatus::Infeasible => {
+                self.objective = f64::INFINITY;
+                self.n_active = 0;
+            }
+        }
+        Ok(status)
+    }
+
+    /// Builds `J = L⁻ᵀ` (column-major) and `x₀ = −P⁻¹q`.
+    fn factor<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) -> Result<(), QpError> {
+        let n = dim.get();
+        let j = &mut self.j[..n * n];
+        let x = &mut self.x[..n];
+        match pr.p {
+            Hessian::Diagonal(dg) => {
+                j.fill(0.0);
+                for k in 0..n {
+                    let v = dg[k];
+                    if v <= 0.0 {
+                        return Err(QpError::NotPositiveDefinite { index: k, pivot: v });
+                    }
+                    j[k * n + k] = 1.0 / v.sqrt();
+                    x[k] = -pr.q[k] / v;
+                }
+            }
+            Hessian::Dense(p) => {
+                // Cholesky P = L Lᵀ, L row-major lower triangular, kept in `r`
+                // (R is empty at the start of a solve).
+                let l = &mut self.r[..n * n];
+                let eps_n = n as f64 * f64::EPSILON;
+                for c in 0..n {
+                    let mut s = p[c * n + c];
+                    for k in 0..c {
+                        s -= l[c * n + k] * l[c * n + k];
+                    }
+                    if !(s > eps_n * p[c * n + c].abs()) {
+                        return Err(QpError::NotPositiveDefinite { index: c, pivot: s });
+                    }
+                    let lcc = s.sqrt();
+                    l[c * n + c] = lcc;
+                    for i in c + 1..n {
+                        let mut s = p[i * n + c];
+                        for k in 0..c {
+                            s -= l[i * n + k] * l[c * n + k];
+                        }
+                        l[i * n + c] = s / lcc;
+                    }
+                }
+                // Column k of J = L⁻ᵀ solves Lᵀ y = e_k (upper triangular).
+                for k in 0..n {
+                    let col = &mut j[k * n..k * n + n];
+                    col.fill(0.0);
+                    col[k] = 1.0 / l[k * n + k];
+                    for i in (0..k).rev() {
+                        let mut s = 0.0;
+                        for jj in i + 1..=k {
+                            s += l[jj * n + i] * col[jj];
+                        }
+                        col[i] = -s / l[i * n + i];
+                    }
+                }
+                // x0 = -J Jᵀ q.
+                let t = &mut self.d[..n];
+                for k in 0..n {
+                    t[k] = dot(&j[k * n..k * n + n], pr.q);
+                }
+                x.fill(0.0);
+                for k in 0..n {
+                    let tk = -t[k];
+                    for (xi, jik) in x.iter_mut().zip(&j[k * n..k * n + n]) {
+                        *xi += tk * jik;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Normalises rows; returns `Some(Infeasible)` if a row can never be met.
+    fn normalize_rows<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) -> Option<QpStatus> {
+        let n = dim.get();
+        let m = self.m;
+        let tol = self.settings.feasibility_tol;
+        for i in 0..m {
+            let row = &pr.a[i * n..i * n + n];
+            let out = &mut self.a_hat[i * n..i * n + n];
+            let bi = pr.b[i];
+            let mut ss = 0.0;
+            for &v in row {
+                ss += v * v;
+            }
+            let norm = if ss.is_finite() && ss >= f64::MIN_POSITIVE {
+                let norm = ss.sqrt();
+                let inv = 1.0 / norm;
+                for (o, &v) in out.iter_mut().zip(row) {
+                    *o = v * inv;
+                }
+                self.b_hat[i] = bi * inv;
+                norm
+            } else {
+                // Overflow/underflow of the sum of squares: scale by max |a_ij|.
+                let amax = row.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+                if amax == 0.0 {
+                    0.0
+                } else {
+                    let mut ss = 0.0;
+                    for &v in row {
+                        ss += (v / amax) * (v / amax);
+                    }
+                    let s = ss.sqrt();
+                    for (o, &v) in out.iter_mut().zip(row) {
+                        *o = (v / amax) / s;
+                    }
+                    self.b_hat[i] = (bi / amax) / s;
+                    amax * s
+                }
+            };
+            self.row_norm[i] = norm;
+            if norm == 0.0 {
+                self.b_hat[i] = bi;
+                if bi > tol {
+                    self.certificate[..m].fill(0.0);
+                    self.certificate[i] = 1.0;
+                    self.has_certificate = true;
+                    return Some(QpStatus::Infeasible);
+                }
+                self.state[i] = RowState::Ignored;
+            } else if self.b_hat[i] == f64::INFINITY {
+                // Would need |x| beyond the f64 range.
+                self.has_certificate = false;
+                return Some(QpStatus::Infeasible);
+            } else if self.b_hat[i] == f64::NEG_INFINITY {
+                self.state[i] = RowState::Ignored;
+            } else {
+                self.state[i] = RowState::Inactive;
+            }
+        }
+        None
+    }
+
+    /// The Goldfarb–Idnani iteration, starting from `x₀` with an empty active set.
+    fn iterate<D: Dim>(&mut self, dim: D) -> Result<QpStatus, QpError> {
+        let n = dim.get();
+        let m = self.m;
+        let tol = self.settings.feasibility_tol;
+        let dep2 = self.settings.dependency_tol * self.settings.dependency_tol;
+        let max_it = self.settings.max_iterations.unwrap_or(10 * (m + n) + 100);
+
+        let Self {
+            a_hat,
+            b_hat,
+            row_norm,
+            state,
+            certificate,
+            j,
+            r,
+            d,
+            z,
+            rv,
+            x,
+            u,
+            active,
+            iterations,
+            n_active,
+            has_certificate,
+            ..
+        } = self;
+        let a_hat = &a_hat[..m * n];
+        let b_hat = &b_hat[..m];
+        let state = &mut state[..m];
+        let j = &mut j[..n * n];
+        let r = &mut r[..n * n];
+        let d = &mut d[..n];
+        let z = &mut z[..n];
+        let rv = &mut rv[..n];
+        let x = &mut x[..n];
+        let u = &mut u[..n];
+        let active = &mut active[..n];
+
+        let mut nq = 0usize;
+        let mut iters = 0usize;
+
+        loop {
+            // Step 1: most violated inactive row.
+            let mut p = usize::MAX;
+            let mut worst = 0.0;
+            for i in 0..m {
+                if state[i] != RowState::Inactive {
+                    continue;
+                }
+                let s = dot(&a_hat[i * n..i * n + n], x) - b_hat[i];
+                if s < worst && s < -tol * b_hat[i].abs().max(1.0) {
+                    worst = s;
+                    p = i;
+                }
+            }
+            if p == usize::MAX {
+                *iterations = iters;
+                *n_active = nq;
+                return Ok(QpStatus::Solved);
+            }
+            let ap = &a_hat[p * n..p * n + n];
+            let bp = b_hat[p];
+            let mut up = 0.0;
+
+            // Step 2: make row p active.
+            loop {
+                if iters >= max_it {
+                    *iterations = iters;
+                    return Err(QpError::IterationLimit { limit: max_it });
+                }
+                iters += 1;
+
+                // d = Jᵀ a_p.
+                for k in 0..n {
+                    d[k] = dot(&j[k * n..k * n + n], ap);
+                }
+                let mut d1sq = 0.0;
+                for &v in &d[..nq] {
+                    d1sq += v * v;
+                }
+                let mut d2sq = 0.0;
+                for &v in &d[nq..] {
+                    d2sq += v * v;
+                }
+                let dependent = nq == n || d2sq <= dep2 * (d1sq + d2sq);
+
+                // rv = R⁻¹ d₁ (change of active multipliers per unit of u_p).
+                rv[..nq].copy_from_slice(&d[..nq]);
+                for c in (0..nq).rev() {
+                    let v = rv[c] / r[c * n + c];
+                    rv[c] = v;
+                    let col = &r[c * n..c * n + c];
+                    for (ri, &rc) in rv[..c].iter_mut().zip(col) {
+                        *ri -= rc * v;
+                    }
+                }
+
+                // Partial (dual) step length.
+                let mut t1 = f64::INFINITY;
+                let mut kdrop = usize::MAX;
+                for c in 0..nq {
+                    if rv[c] > 0.0 {
+                        let ratio = u[c] / rv[c];
+                        if ratio < t1 {
+                            t1 = ratio;
+                            kdrop = c;
+                        }
+                    }
+                }
+
+                if dependent {
+                    if kdrop == usize::MAX {
+                        // a_p = N rv with rv ≤ 0 and a_p·x < b_p on the active
+                        // face: (1, −rv) is a Farkas certificate.
+                        certificate[..m].fill(0.0);
+                        certificate[p] = 1.0 / row_norm[p];
+                        for c in 0..nq {
+                            let i = active[c];
+                            certificate[i] = (-rv[c]).max(0.0) / row_norm[i];
+                        }
+                        *has_certificate = true;
+                        *iterations = iters;
+                        *n_active = nq;
+                        return Ok(QpStatus::Infeasible);
+                    }
+                    // Pure dual step, then drop.
+                    for c in 0..nq {
+                        u[c] = (u[c] - t1 * rv[c]).max(0.0);
+                    }
+                    up += t1;
+                    state[active[kdrop]] = RowState::Inactive;
+                    drop_active(kdrop, nq, n, r, j, u, active);
+                    nq -= 1;
+                    continue;
+                }
+
+                // Primal direction z = J₂ d₂; z·a_p = |d₂|².
+                z.fill(0.0);
+                for k in nq..n {
+                    let dk = d[k];
+                    for (zi, &jik) in z.iter_mut().zip(&j[k * n..k * n + n]) {
+                        *zi += dk * jik;
+                    }
+                }
+                let sp = dot(ap, x) - bp;
+                let t2 = if sp < 0.0 { -sp / d2sq } else { 0.0 };
+
+                if t2 <= t1 {
+                    // Full step: add row p.
+                    for (xi, &zi) in x.iter_mut().zip(z.iter()) {
+                        *xi += t2 * zi;
+                    }
+                    for c in 0..nq {
+                        u[c] = (u[c] - t2 * rv[c]).max(0.0);
+                    }
+                    up += t2;
+                    for k in (nq + 1..n).rev() {
+                        let b = d[k];
+                        if b == 0.0 {
+                            continue;
+                        }
+                        let (c, s, h) = givens(d[k - 1], b);
+                        d[k - 1] = h;
+                        d[k] = 0.0;
+                        rotate_cols(j, n, k - 1, c, s);
+                    }
+                    r[nq * n..nq * n + nq + 1].copy_from_slice(&d[..nq + 1]);
+                    active[nq] = p;
+                    u[nq] = up;
+                    nq += 1;
+                    state[p] = RowState::Active;
+                    break;
+                }
+                // Partial step: move, then drop the blocking row.
+                for (xi, &zi) in x.iter_mut().zip(z.iter()) {
+                    *xi += t1 * zi;
+                }
+                for c in 0..nq {
+                    u[c] = (u[c] - t1 * rv[c]).max(0.0);
+                }
+                up += t1;
+                state[active[kdrop]] = RowState::Inactive;
+                drop_active(kdrop, nq, n, r, j, u, active);
+                nq -= 1;
+            }
+        }
+    }
+
+    fn finish_solved<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) {
+        let n = dim.get();
+        let nq = self.n_active;
+        for c in 0..nq {
+            let i = self.active[c];
+            self.lambda[i] = self.u[c].max(0.0) / self.row_norm[i];
+        }
+        let sorted = &mut self.active_sorted[..nq];
+        sorted.copy_from_slice(&self.active[..nq]);
+        sorted.sort_unstable();
+        let x = &self.x[..n];
+        let mut quad = 0.0;
+        match pr.p {
+            Hessian::Diagonal(dg) => {
+                for (xi, di) in x.iter().zip(dg) {
+                    quad += di * xi * xi;
+                }
+            }
+            Hessian::Dense(p) => {
+                for i in 0..n {
+                    let mut s = 0.5 * p[i * n + i] * x[i];
+                    for k in 0..i {
+                        s += p[i * n + k] * x[k];
+                    }
+                    quad += 2.0 * s * x[i];
+                }
+            }
+        }
+        self.objective = 0.5 * quad + dot(pr.q, x);
+    }
+}
+
+#[inline(always)]
+/// Removes active position `l` (of `nq`) and restores `R` to upper triangular
+/// form with Givens rotations, applied to the columns of `J` as well.
+fn drop_active(
+    l: usize,
+    nq: usize,
+    n: usize,
+    r: &mut [f64],
+    j: &mut [f64],
+    u: &mut [f64],
+    active: &mut [usize],
+) {
+    for c in l..nq - 1 {
+        r.copy_within((c + 1) * n..(c + 1) * n + c + 2, c * n);
+        u[c] = u[c + 1];
+        active[c] = active[c + 1];
+    }
+    for c in l..nq - 1 {
+        let b = r[c * n + c + 1];
+        if b == 0.0 {
+            continue;
+        }
+        let (cs, sn, h) = givens(r[c * n + c], b);
+        r[c * n + c] = h;
+        r[c * n + c + 1] = 0.0;
+        for col in c + 1..nq - 1 {
+            let t1 = r[col * n + c];
+            let t2 = r[col * n + c + 1];
+            r[col * n + c] = cs * t1 + sn * t2;
+            r[col * n + c + 1] = cs * t2 - sn * t1;
+        }
+        rotate_cols(j, n, c, cs, sn);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn solve_dense(
+        p: &[f64],
+        q: &[f64],
+        a: &[f64],
+        b: &[f64],
+    ) -> (Result<QpStatus, QpError>, QpSolver) {
+        let mut s = QpSolver::new(q.len().max(1), b.len().max(1));
+        let r = s.solve(&QpProblem::dense(p, q, a, b));
+        (r, s)
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-10 * a.abs().max(b.abs()).max(1.0)
+    }
+
+    #[test]
+    fn unconstrained_m0() {
+        let (r, s) = solve_dense(&[2.0, 0.0, 0.0, 4.0], &[-2.0, -4.0], &[], &[]);
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert!(close(s.x()[0], 1.0) && close(s.x()[1], 1.0));
+        assert!(close(s.objective(), -3.0));
+        assert!(s.multipliers().is_empty());
+        assert!(s.active_set().is_empty());
+        assert_eq!(s.iterations(), 0);
+    }
+
+    #[test]
+    fn all_rows_inactive() {
+        let (r, s) = solve_dense(
+            &[1.0, 0.0, 0.0, 1.0],
+            &[0.0, 0.0],
+            &[1.0, 0.0, 0.0, 1.0],
+            &[-1.0, -2.0],
+        );
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert_eq!(s.x(), &[0.0, 0.0]);
+        assert_eq!(s.multipliers(), &[0.0, 0.0]);
+        assert_eq!(s.iterations(), 0);
+    }
+
+    #[test]
+    fn zero_rows() {
+        // Satisfied zero row (b ≤ tol) is ignored.
+        let (r, s) = solve_dense(&[1.0], &[-1.0], &[0.0, 1.0], &[0.0, 2.0]);
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert!(close(s.x()[0], 2.0));
+        assert_eq!(s.multipliers()[0], 0.0);
+        assert!(close(s.multipliers()[1], 1.0));
+        let (r, _) = solve_dense(&[1.0], &[-1.0], &[0.0], &[1e-10]);
+        assert_eq!(r, Ok(QpStatus::Solved));
+        // Unsatisfiable zero row.
+        let (r, s) = solve_dense(&[1.0], &[-1.0], &[1.0, 0.0], &[0.0, 1e-6]);
+        assert_eq!(r, Ok(QpStatus::Infeasible));
+        assert_eq!(s.infeasibility_certificate(), Some(&[0.0, 1.0][..]));
+        assert_eq!(s.objective(), f64::INFINITY);
+    }
+
+    #[test]
+    fn n_zero() {
+        let mut s = QpSolver::new(0, 2);
+        let r = s.solve(&QpProblem::dense(&[], &[], &[], &[-1.0, 0.0]));
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert_eq!(s.objective(), 0.0);
+        let r = s.solve(&QpProblem::dense(&[], &[], &[], &[1.0]));
+        assert_eq!(r, Ok(QpStatus::Infeasible));
+    }
+
+    #[test]
+    fn nan_and_inf_are_named() {
+        let p = [1.0, 0.0, 0.0, 1.0];
+        let q = [0.0, 0.0];
+        let a = [1.0, 0.0, 0.0, 1.0];
+        let b = [0.0, 0.0];
+        let mut s = QpSolver::new(2, 2);
+        let mut pp = p;
+        pp[2] = f64::NAN;
+        assert_eq!(
+            s.solve(&QpProblem::dense(&pp, &q, &a, &b)),
+            Err(QpError::NonFinite {
+                name: "p",
+                index: 2
+            })
+        );
+        assert_eq!(s.status(), None);
+        let qq = [0.0, f64::INFINITY];
+        assert_eq!(
+            s.solve(&QpProblem::dense(&p, &qq, &a, &b)),
+            Err(QpError::NonFinite {
+                name: "q",
+                index: 1
+            })
+        );
+        let mut aa = a;
+        aa[3] = f64::NEG_INFINITY;
+        assert_eq!(
+            s.solve(&QpProblem::dense(&p, &q, &aa, &b)),
+            Err(QpError::NonFinite {
+                name: "a",
+                index: 3
+            })
+        );
+        let bb = [f64::NAN, 0.0];
+        let err = s.solve(&QpProblem::diagonal(&[1.0, 1.0], &q, &a, &bb));
+        assert_eq!(
+            err,
+            Err(QpError::NonFinite {
+                name: "b",
+                index: 0
+            })
+        );
+        assert!(err.unwrap_err().to_string().contains("`b`"));
+    }
+
+    #[test]
+    fn not_positive_definite() {
+        let q = [0.0, 0.0];
+        let mut s = QpSolver::new(2, 0);
+        let r = s.solve(&QpProblem::dense(&[1.0, 2.0, 2.0, 1.0], &q, &[], &[]));
+        assert!(matches!(
+            r,
+            Err(QpError::NotPositiveDefinite { index: 1, .. })
+        ));
+        let r = s.solve(&QpProblem::dense(&[1.0, 1.0, 1.0, 1.0], &q, &[], &[]));
+        assert!(matches!(r, Err(QpError::NotPositiveDefinite { .. })));
+        let r = s.solve(&QpProblem::dense(&[0.0, 0.0, 0.0, 1.0], &q, &[], &[]));
+        assert!(matches!(
+            r,
+            Err(QpError::NotPositiveDefinite { index: 0, .. })
+        ));
+        let r = s.solve(&QpProblem::diagonal(&[1.0, -1.0], &q, &[], &[]));
+        assert!(matches!(
+            r,
+            Err(QpError::NotPositiveDefinite { index: 1, .. })
+        ));
+        assert!(r.unwrap_err().to_string().contains("positive definite"));
+    }
+
+    #[test]
+    fn dimension_and_capacity_errors() {
+        let mut s = QpSolver::new(2, 1);
+        let r = s.solve(&QpProblem::dense(&[1.0], &[0.0, 0.0], &[], &[]));
+        assert_eq!(
+            r,
+            Err(QpError::DimensionMismatch {
+                name: "p",
+                expected: 4,
+                got: 1
+            })
+        );
+        let r = s.solve(&QpProblem::diagonal(&[1.0, 1.0], &[0.0, 0.0], &[1.0], &[0.0]));
+        assert_eq!(
+            r,
+            Err(QpError::DimensionMismatch {
+                name: "a",
+                expected: 2,
+                got: 1
+            })
+        );
+        let r = s.solve(&QpProblem::diagonal(&[1.0; 3], &[0.0; 3], &[], &[]));
+        assert!(matches!(
+            r,
+            Err(QpError::CapacityExceeded {
+                what: "variables",
+                ..
+            })
+        ));
+        let r = s.solve(&QpProblem::diagonal(&[1.0], &[0.0], &[1.0, 1.0], &[0.0, 0.0]));
+        assert!(matches!(
+            r,
+            Err(QpError::CapacityExceeded { what: "rows", .. })
+        ));
+    }
+
+    #[test]
+    fn settings_validation() {
+        assert!(QpSettings::default().validate().is_ok());
+        let mut s = QpSolver::new(1, 1);
+        s.settings_mut().feasibility_tol = f64::NAN;
+        assert!(matches!(
+            s.solve(&QpProblem::diagonal(&[1.0], &[0.0], &[], &[])),
+            Err(QpError::InvalidSettings {
+                name: "feasibility_tol",
+                ..
+            })
+        ));
+        s.settings_mut().feasibility_tol = 1e-9;
+        s.settings_mut().dependency_tol = 1.0;
+        assert!(s.settings().validate().is_err());
+        s.settings_mut().dependency_tol = 1e-10;
+        s.settings_mut().max_iterations = Some(0);
+        assert!(s.settings().validate().is_err());
+    }
+
+    #[test]
+    fn iteration_limit_is_an_error() {
+        let mut s = QpSolver::with_settings(
+            2,
+            2,
+            QpSettings {
+                max_iterations: Some(1),
+                ..QpSettings::default()
+            },
+        );
+        let r = s.solve(&QpProblem::diagonal(
+            &[1.0, 1.0],
+            &[0.0, 0.0],
+            &[1.0, 0.0, 0.0, 1.0],
+            &[1.0, 1.0],
+        ));
+        assert_eq!(r, Err(QpError::IterationLimit { limit: 1 }));
+        assert_eq!(s.status(), None);
+    }
+
+    #[test]
+    fn duplicated_and_parallel_rows() {
+        // x ≥ 1 three times (scaled), and 2x ≥ 1: optimum x = 1 for min ½x².
+        let a = [1.0, 1.0, 3.0, 2.0];
+        let b = [1.0, 1.0, 3.0, 1.0];
+        let (r, s) = solve_dense(&[1.0], &[0.0], &a, &b);
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert!(close(s.x()[0], 1.0));
+        let lam = s.multipliers();
+        let stat: f64 = 1.0 - (0..4).map(|i| a[i] * lam[i]).sum::<f64>();
+        assert!(stat.abs() < 1e-12);
+        assert_eq!(lam[3], 0.0);
+    }
+
+    #[test]
+    fn infeasible_pair_and_certificate() {
+        // x₁ + x₂ ≥ 1 and −x₁ − x₂ ≥ 0, plus an unrelated row.
+        let a = [1.0, 1.0, 0.0, 1.0, -2.0, -2.0];
+        let b = [1.0, -5.0, 0.0];
+        let (r, s) = solve_dense(&[1.0, 0.0, 0.0, 1.0], &[0.0, 0.0], &a, &b);
+        assert_eq!(r, Ok(QpStatus::Infeasible));
+        let y = s.infeasibility_certificate().unwrap();
+        assert!(y.iter().all(|&v| v >= 0.0));
+        for c in 0..2 {
+            let atyc: f64 = (0..3).map(|i| a[i * 2 + c] * y[i]).sum();
+            assert!(atyc.abs() < 1e-12);
+        }
+        assert!((0..3).map(|i| b[i] * y[i]).sum::<f64>() > 0.1);
+        assert!(s.active_set().is_empty());
+        assert!(s.multipliers().iter().all(|&v| v == 0.0));
+    }
+
+    #[test]
+    fn many_rows_active_at_vertex() {
+        // min ½|x − (−1,−1)|² s.t. five rows through the origin in the cone x ≥ 0.
+        let a = [1.0, 0.0, 0.0, 1.0, 1.0, 1.0, 2.0, 1.0, 1.0, 3.0];
+        let b = [0.0; 5];
+        let (r, s) = solve_dense(&[1.0, 0.0, 0.0, 1.0], &[1.0, 1.0], &a, &b);
+        assert_eq!(r, Ok(QpStatus::Solved));
+        assert!(s.x()[0].abs() < 1e-14 && s.x()[1].abs() < 1e-14);
+        let lam = s.multipliers();
+        for c in 0..2 {
+            let g = s.x()[c] + 1.0 - (0..5).map(|i| a[i * 2 + c] * lam[i]).sum::<f64>();
+            assert!(g.abs() < 1e-12);
+        }
+        assert!(s.active_set().len() <= 2);
+    }
+
+    #[test]
+    fn extreme_row_scales() {
+        // x ≥ 1 scaled by 1e-200 and by 1e200: both exact.
+        for sc in [1e-200, 1e-6, 1e6, 1e200] {
+            let (r, s) = solve_dense(&[2.0], &[0.0], &[sc], &[sc]);
+            assert_eq!(r, Ok(QpStatus::Solved));
+            assert!(close(s.x()[0], 1.0));
+            assert!(close(s.multipliers()[0] * sc, 2.0));
+        }
+        // Tiny row whose b̂ overflows: infeasible without certificate.
+        let (r, s) = solve_dense(&[1.0], &[0.0], &[1e-300], &[1e10]);
+        assert_eq!(r, Ok(QpStatus::Infeasible));
+        assert!(s.infeasibility_certificate().is_none());
+        let (r, _) = solve_dense(&[1.0], &[0.0], &[1e-300], &[-1e10]);
+        assert_eq!(r, Ok(QpStatus::Solved));
+    }
+
+    #[test]
+    fn dense_matches_diagonal() {
+        let a = [1.0, 2.0, -1.0, 0.5, 0.3, 1.0, 1.0, -1.0, 0.0];
+        let b = [1.0, -0.2, 0.5];
+        let q = [0.3, -0.1, 0.2];
+        let pd = [2.0, 3.0, 0.5];
+        let pf = [2.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.5];
+        let mut s1 = QpSolver::new(3, 3);
+        let mut s2 = QpSolver::new(3, 3);
+        assert_eq!(
+            s1.solve(&QpProblem::diagonal(&pd, &q, &a, &b)),
+            Ok(QpStatus::Solved)
+        );
+        assert_eq!(
+            s2.solve(&QpProblem::dense(&pf, &q, &a, &b)),
+            Ok(QpStatus::Solved)
+        );
+        for k in 0..3 {
+            assert!(close(s1.x()[k], s2.x()[k]));
+        }
+        assert!(close(s1.objective(), s2.objective()));
+    }
+
+    #[test]
+    fn reuse_with_different_sizes() {
+        let mut s = QpSolver::new(4, 8);
+        assert_eq!(
+            s.solve(&QpProblem::diagonal(&[1.0; 4], &[0.0; 4], &[1.0; 4], &[1.0])),
+            Ok(QpStatus::Solved)
+        );
+        assert_eq!(s.x().len(), 4);
+        assert_eq!(
+            s.solve(&QpProblem::diagonal(&[1.0], &[0.0], &[1.0, -1.0], &[1.0, -2.0])),
+            Ok(QpStatus::Solved)
+        );
+        assert_eq!(s.x().len(), 1);
+        assert!(close(s.x()[0], 1.0));
+        assert_eq!(s.multipliers().len(), 2);
     }
 }

@@ -1,0 +1,403 @@
+//! Feedback training of feasibility constraints (paper §IV-C, Fig. "work";
+//! SPEC §8–9), with the metrics of SPEC §9.
+//!
+//! Iteration `k`: sample states in the band, label them with every learned
+//! row so far in the QP (and `H >= 0` in admissibility), measure the
+//! infeasibility rate; stop if it is below `eps`; else fit the SVM on a
+//! class-balanced training set, measure its accuracy on a class-balanced
+//! held-out set, and add its hypersurface. The final model is then tested in
+//! band (infeasibility rate), out of band (generalization) and for coverage.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::controller::{ControlError, Quadratic4};
+use crate::label::{Label, LabelSetting};
+use crate::svm::{SvmError, SvmModel, SvmParams, fit};
+
+/// How a new hypersurface combines with the previous ones (paper §IV-C leaves it open).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Combine {
+    /// Keep every hypersurface; each adds a row (the intersection of the `H_k >= 0`).
+    Join,
+    /// The new hypersurface replaces the old (the paper's wording).
+    Replace,
+}
+
+/// Sample counts of one iteration (paper Tables I–II, "train" and "test" columns).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IterationCounts {
+    /// States sampled to measure the infeasibility rate (the bracketed test count).
+    pub rate_samples: usize,
+    /// Training samples (class-balanced: half per class at most).
+    pub train: usize,
+    /// Held-out accuracy samples (class-balanced).
+    pub accuracy: usize,
+}
+
+/// Settings of the feedback loop.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnSettings {
+    /// Stop when the infeasibility rate is below this (default: 0.001).
+    pub eps: f64,
+    /// Iteration limit (default: 6).
+    pub max_iterations: usize,
+    /// Counts per iteration; the last entry repeats (default: the paper's Table I).
+    pub schedule: Vec<IterationCounts>,
+    /// In-band test samples of the final model (default: 25,000).
+    pub test_samples: usize,
+    /// Generalization-band samples (default: 20,000).
+    pub generalization_samples: usize,
+    /// How hypersurfaces combine (default: join, see the module doc of `learn`).
+    pub combine: Combine,
+    /// SVM parameters (default: the paper's kernel, C = 1, balanced weights).
+    pub svm: SvmParams,
+}
+
+impl LearnSettings {
+    /// The paper's Table I counts (regular obstacle, horizon 1).
+    pub fn table_one() -> Self {
+        Self {
+            eps: 0.001,
+            max_iterations: 6,
+            schedule: vec![
+                IterationCounts { rate_samples: 20_000, train: 2_000, accuracy: 1_000 },
+                IterationCounts { rate_samples: 10_000, train: 800, accuracy: 200 },
+                IterationCounts { rate_samples: 60_000, train: 600, accuracy: 200 },
+            ],
+            test_samples: 25_000,
+            generalization_samples: 20_000,
+            combine: Combine::Join,
+            svm: SvmParams::default(),
+        }
+    }
+
+    /// The paper's Table II counts (irregular obstacle, horizon 60).
+    pub fn table_two() -> Self {
+        Self {
+            schedule: vec![
+                IterationCounts { rate_samples: 36_000, train: 5_000, accuracy: 1_000 },
+                IterationCounts { rate_samples: 90_000, train: 1_200, accuracy: 800 },
+                IterationCounts { rate_samples: 270_000, train: 1_000, accuracy: 200 },
+            ],
+            test_samples: 100_000,
+            generalization_samples: 100_000,
+            ..Self::table_one()
+        }
+    }
+
+    /// Checks the settings.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        let bad = |field: &str, value: String, expected: &str| LearnError::Settings {
+            field: field.to_owned(),
+            value,
+            expected: expected.to_owned(),
+        };
+        if !(self.eps.is_finite() && self.eps > 0.0 && self.eps < 1.0) {
+            return Err(bad("eps", self.eps.to_string(), "a number in (0, 1)"));
+        }
+        if self.max_iterations == 0 {
+            return Err(bad("max_iterations", "0".into(), "at least 1"));
+        }
+        if self.schedule.is_empty() {
+            return Err(bad("schedule", "[]".into(), "at least one iteration"));
+        }
+        for (i, c) in self.schedule.iter().enumerate() {
+            if c.rate_samples == 0 || c.train < 2 || c.accuracy < 2 {
+                return Err(bad(
+                    &format!("schedule[{i}]"),
+                    format!("{c:?}"),
+                    "rate_samples >= 1, train >= 2 and accuracy >= 2",
+                ));
+            }
+        }
+        self.svm.validate()?;
+        Ok(())
+    }
+
+    /// Counts of iteration `k` (0-based).
+    pub fn counts(&self, k: usize) -> IterationCounts {
+        self.schedule[k.min(self.schedule.len() - 1)]
+    }
+}
+
+/// Errors of the learning loop.
+#[derive(Debug, Error)]
+pub enum LearnError {
+    /// A setting is out of range.
+    #[error("learning setting `{field}` = {value}: expected {expected}")]
+    Settings {
+        /// Field.
+        field: String,
+        /// Value.
+        value: String,
+        /// What was expected.
+        expected: String,
+    },
+    /// Labelling failed.
+    #[error("labelling: {0}")]
+    Control(#[from] ControlError),
+    /// The SVM rejected its data.
+    #[error("SVM: {0}")]
+    Svm(#[from] SvmError),
+    /// A hypersurface of the wrong dimension.
+    #[error("hypersurface has dimension {0}, the robot features have 4")]
+    Dimension(usize),
+}
+
+/// One row of the training table (paper Tables I–II).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IterationRow {
+    /// 1-based iteration.
+    pub iteration: usize,
+    /// Infeasibility rate with the rows learned so far.
+    pub infeasibility_rate: f64,
+    /// Admissible states behind the rate.
+    pub admissible: usize,
+    /// States sampled.
+    pub sampled: usize,
+    /// Infeasible states found.
+    pub infeasible: usize,
+    /// Held-out accuracy of this iteration's SVM (`None` when the loop stopped here).
+    pub accuracy: Option<f64>,
+    /// Training samples used.
+    pub train: usize,
+    /// Accuracy samples used.
+    pub accuracy_samples: usize,
+    /// Support vectors of this iteration's SVM.
+    pub support_vectors: usize,
+}
+
+/// A rate with the count behind it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Measured {
+    /// The share.
+    pub value: f64,
+    /// Numerator.
+    pub count: usize,
+    /// Denominator.
+    pub of: usize,
+}
+
+impl Measured {
+    fn new(count: usize, of: usize) -> Self {
+        Self {
+            value: if of == 0 { 0.0 } else { count as f64 / of as f64 },
+            count,
+            of,
+        }
+    }
+}
+
+/// Final evaluation of a set of hypersurfaces (SPEC §9).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluation {
+    /// In-band infeasibility rate (over admissible states).
+    pub in_band_rate: Measured,
+    /// Generalization band infeasibility rate.
+    pub generalization_rate: Measured,
+    /// Generalization band share with every `H >= 0` (among states with `b, psi1 >= 0`).
+    pub generalization_h_nonnegative: Measured,
+    /// Among states admissible and feasible without learned rows, the share with every `H >= 0`.
+    pub coverage: Measured,
+}
+
+/// The outcome of feedback training.
+#[derive(Clone, Debug)]
+pub struct Trained {
+    /// Iteration table.
+    pub table: Vec<IterationRow>,
+    /// Every SVM fitted, in order.
+    pub models: Vec<SvmModel>,
+    /// Indices into `models` of the hypersurfaces whose rows the final QP uses.
+    pub active: Vec<usize>,
+    /// Samples of each iteration with labels (for the Fig. 5 scatter).
+    pub samples: Vec<Vec<([f64; 4], i8)>>,
+    /// Final evaluation.
+    pub evaluation: Evaluation,
+}
+
+/// Converts an SVM's quadratic form on 4 features into the controller's.
+pub fn quadratic4(model: &SvmModel) -> Result<Quadratic4, LearnError> {
+    let q = model.quadratic();
+    if q.q_vec.len() != 4 {
+        return Err(LearnError::Dimension(q.q_vec.len()));
+    }
+    let mut out = Quadratic4 {
+        q_mat: [[0.0; 4]; 4],
+        q_vec: [0.0; 4],
+        c: q.c,
+    };
+    for i in 0..4 {
+        out.q_vec[i] = q.q_vec[i];
+        for j in 0..4 {
+            out.q_mat[i][j] = q.q_mat[i][j];
+        }
+    }
+    Ok(out)
+}
+
+/// A seed for stream `stream` of iteration `k` (independent draws per purpose).
+fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
+    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add((k as u64) << 8)
+        .wrapping_add(stream)
+}
+
+/// Class-balanced split: up to `train/2` and `accuracy/2` of each class, in sample order.
+fn balanced_split(
+    samples: &[([f64; 4], i8)],
+    train: usize,
+    accuracy: usize,
+) -> (Vec<([f64; 4], i8)>, Vec<([f64; 4], i8)>) {
+    let pos: Vec<_> = samples.iter().filter(|s| s.1 == 1).collect();
+    let neg: Vec<_> = samples.iter().filter(|s| s.1 == -1).collect();
+    let want = (train + accuracy) / 2;
+    let per_class = want.min(pos.len()).min(neg.len());
+    // Keep the train:accuracy proportion when a class is short.
+    let train_per = ((per_class as f64) * train as f64 / (train + accuracy) as f64).round() as usize;
+    let train_per = train_per.clamp(1.min(per_class), per_class);
+    let mut tr = Vec::new();
+    let mut te = Vec::new();
+    for class in [&pos, &neg] {
+        tr.extend(class[..train_per].iter().map(|s| **s));
+        te.extend(class[train_per..per_class].iter().map(|s| **s));
+    }
+    (tr, te)
+}
+
+/// Labels `states` with `setting` and counts.
+fn label_counts(setting: &LabelSetting, states: &[[f64; 4]]) -> Result<(Vec<Label>, usize, usize), LearnError> {
+    let labels = setting.label_all(states)?;
+    let admissible = labels.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let infeasible = labels.iter().filter(|l| **l == Label::Infeasible).count();
+    Ok((labels, admissible, infeasible))
+}
+
+/// Progress callback: `(phase, done, total)`.
+pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
+
+/// Runs feedback training on `base` (its surfaces are ignored) from `seed`.
+pub fn train(
+    base: &LabelSetting,
+    generalization_band: [f64; 2],
+    settings: &LearnSettings,
+    seed: u64,
+    progress: Progress<'_>,
+) -> Result<Trained, LearnError> {
+    settings.validate()?;
+    let mut setting = base.clone();
+    setting.surfaces.clear();
+    let mut table = Vec::new();
+    let mut models: Vec<SvmModel> = Vec::new();
+    let mut active: Vec<usize> = Vec::new();
+    let mut all_samples = Vec::new();
+    for k in 0..settings.max_iterations {
+        let counts = settings.counts(k);
+        progress(&format!("iteration {} labelling", k + 1), k, settings.max_iterations);
+        let states = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 1));
+        let (labels, admissible, infeasible) = label_counts(&setting, &states)?;
+        let rate = Measured::new(infeasible, admissible).value;
+        let labelled: Vec<([f64; 4], i8)> = states
+            .iter()
+            .zip(&labels)
+            .map(|(z, l)| (*z, l.as_i8()))
+            .collect();
+        let mut row = IterationRow {
+            iteration: k + 1,
+            infeasibility_rate: rate,
+            admissible,
+            sampled: states.len(),
+            infeasible,
+            accuracy: None,
+            train: 0,
+            accuracy_samples: 0,
+            support_vectors: 0,
+        };
+        all_samples.push(labelled.clone());
+        if rate < settings.eps || infeasible < 2 {
+            table.push(row);
+            break;
+        }
+        let (tr, te) = balanced_split(&labelled, counts.train, counts.accuracy);
+        let x: Vec<f64> = tr.iter().flat_map(|(z, _)| z.iter().copied()).collect();
+        let y: Vec<f64> = tr.iter().map(|(_, l)| f64::from(*l)).collect();
+        let model = fit(&x, 4, &y, &settings.svm)?;
+        let correct = te
+            .iter()
+            .filter(|(z, l)| (model.decision(z) >= 0.0) == (*l == 1))
+            .count();
+        row.accuracy = Some(Measured::new(correct, te.len()).value);
+        row.train = tr.len();
+        row.accuracy_samples = te.len();
+        row.support_vectors = model.support_vectors.len();
+        table.push(row);
+        models.push(model);
+        match settings.combine {
+            Combine::Join => active.push(models.len() - 1),
+            Combine::Replace => active = vec![models.len() - 1],
+        }
+        setting.surfaces = active
+            .iter()
+            .map(|&i| quadratic4(&models[i]))
+            .collect::<Result<_, _>>()?;
+    }
+    progress("final evaluation", settings.max_iterations, settings.max_iterations);
+    let evaluation = evaluate(&setting, generalization_band, settings.test_samples, settings.generalization_samples, seed)?;
+    Ok(Trained {
+        table,
+        models,
+        active,
+        samples: all_samples,
+        evaluation,
+    })
+}
+
+/// In-band rate, generalization and coverage of `setting.surfaces` (SPEC §9).
+pub fn evaluate(
+    setting: &LabelSetting,
+    generalization_band: [f64; 2],
+    test_samples: usize,
+    generalization_samples: usize,
+    seed: u64,
+) -> Result<Evaluation, LearnError> {
+    let test = setting.sample_many(test_samples, setting.band, seed_for(seed, 1000, 2));
+    let (_, admissible, infeasible) = label_counts(setting, &test)?;
+    let in_band_rate = Measured::new(infeasible, admissible);
+    let gen_states = setting.sample_many(generalization_samples, generalization_band, seed_for(seed, 1000, 3));
+    let (gen_labels, gen_adm, gen_inf) = label_counts(setting, &gen_states)?;
+    let generalization_rate = Measured::new(gen_inf, gen_adm);
+    // H >= 0 share among states inside every C_i (b >= 0, psi1 >= 0).
+    let mut plain = setting.clone();
+    plain.surfaces.clear();
+    let (gen_plain, _, _) = label_counts(&plain, &gen_states)?;
+    let gen_in_c = gen_plain.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let gen_h_ok = gen_plain
+        .iter()
+        .zip(&gen_labels)
+        .filter(|(p, l)| **p != Label::NotAdmissible && **l != Label::NotAdmissible)
+        .count();
+    // Coverage: among states admissible and feasible without learned rows, share with every H >= 0.
+    let (test_plain, _, _) = label_counts(&plain, &test)?;
+    let mut feasible_plain = 0;
+    let mut covered = 0;
+    for (z, l) in test.iter().zip(&test_plain) {
+        if *l == Label::Feasible {
+            feasible_plain += 1;
+            let s = setting.world_state(z);
+            let zf = crate::controller::static_features(&s, setting.reference);
+            if setting.surfaces.iter().all(|h| h.value_gradient(&zf).0 >= 0.0) {
+                covered += 1;
+            }
+        }
+    }
+    Ok(Evaluation {
+        in_band_rate,
+        generalization_rate,
+        generalization_h_nonnegative: Measured::new(gen_h_ok, gen_in_c),
+        coverage: Measured::new(covered, feasible_plain),
+    })
+}
