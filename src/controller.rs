@@ -139,6 +139,15 @@ pub struct ControllerSettings {
     pub gains: Gains,
     /// Drop the control box (paper Fig. 4b) (default: false).
     pub relax_bounds: bool,
+    /// Relax a learned row while its `H(z) < 0` (default: true).
+    ///
+    /// A state outside `H >= 0` (an obstacle first sensed there) makes the hard
+    /// row `dH/dz . z' >= -pH H > 0` demand a climb the bounds may not allow;
+    /// the relaxed row steers back into `H >= 0` at a cost `soft_weight · s²` on
+    /// its slack `s` and never makes the QP infeasible (SPEC §11).
+    pub soften_outside: bool,
+    /// Weight of the slack of a relaxed learned row (default: 1e4).
+    pub soft_weight: f64,
 }
 
 impl Default for ControllerSettings {
@@ -147,6 +156,8 @@ impl Default for ControllerSettings {
             limits: RobotLimits::default(),
             gains: Gains::default(),
             relax_bounds: false,
+            soften_outside: true,
+            soft_weight: 1e4,
         }
     }
 }
@@ -216,11 +227,12 @@ pub struct RobotController {
     a: Vec<f64>,
     b: Vec<f64>,
     hard: Vec<Row>,
+    /// Per entry of `hard`: relaxed with a slack variable.
+    soft: Vec<bool>,
+    diagonal: Vec<f64>,
+    linear: Vec<f64>,
 }
 
-/// The diagonal of the QP Hessian `P = 2I` for `(u1, u2, delta1, delta2)`.
-const HESSIAN_DIAGONAL: [f64; 4] = [2.0; 4];
-const LINEAR: [f64; 4] = [0.0; 4];
 
 impl RobotController {
     /// A controller whose buffers hold up to `max_hard_rows` disk and learned rows
@@ -229,16 +241,24 @@ impl RobotController {
         let rows = max_hard_rows + 8;
         Self {
             settings,
-            solver: QpSolver::new(4, rows),
+            solver: QpSolver::new(4 + max_hard_rows, rows),
             a: Vec::with_capacity(4 * rows),
             b: Vec::with_capacity(rows),
             hard: Vec::with_capacity(rows),
+            soft: Vec::with_capacity(rows),
+            diagonal: Vec::with_capacity(rows + 4),
+            linear: Vec::with_capacity(rows + 4),
         }
     }
 
-    /// Hard rows (speed, disks, learned) at `s`, as last built by [`Self::solve`].
+    /// Constraint rows (speed, disks, learned) at `s`, as last built by [`Self::solve`].
     pub fn hard_rows(&self) -> &[Row] {
         &self.hard
+    }
+
+    /// Which of [`Self::hard_rows`] were relaxed (learned rows with `H < 0`).
+    pub fn relaxed_rows(&self) -> &[bool] {
+        &self.soft
     }
 
     /// Builds the hard rows at `s` into the internal buffer.
@@ -251,18 +271,21 @@ impl RobotController {
         let g = self.settings.gains;
         let lim = self.settings.limits;
         self.hard.clear();
+        self.soft.clear();
         self.hard
             .extend_from_slice(&speed_rows(s[3], lim.v_min, lim.v_max, g.pv));
         for d in disks {
             self.hard
                 .push(circle_row(s, d.center, d.radius, g.p1, g.p2)?.row);
         }
+        self.soft.resize(self.hard.len(), false);
         for l in learned {
             let (row, value) = learned_row(l.h, s, l.reference, g.p_h);
             if !(row.c.is_finite() && row.a[0].is_finite() && row.a[1].is_finite() && value.is_finite()) {
                 return Err(ControlError::LearnedNotFinite(*s));
             }
             self.hard.push(row);
+            self.soft.push(self.settings.soften_outside && value < 0.0);
         }
         Ok(())
     }
@@ -279,32 +302,53 @@ impl RobotController {
         self.solve_built(s, dest)
     }
 
-    /// Solves with the hard rows already in the buffer (see [`Self::build_hard_rows`]).
+    /// Solves with the rows already in the buffer (see [`Self::build_hard_rows`]).
     pub fn solve_built(&mut self, s: &RobotState, dest: [f64; 2]) -> Result<QpOutcome, ControlError> {
         let lim = self.settings.limits;
         let g = self.settings.gains;
+        let n_soft = self.soft.iter().filter(|v| **v).count();
+        let n = 4 + n_soft;
+        self.diagonal.clear();
+        self.diagonal.extend_from_slice(&[2.0; 4]);
+        self.diagonal.resize(n, 2.0 * self.settings.soft_weight);
+        self.linear.clear();
+        self.linear.resize(n, 0.0);
         self.a.clear();
         self.b.clear();
-        let push = |a: [f64; 4], b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
-            av.extend_from_slice(&a);
+        // Row `coef . (u1, u2, delta1, delta2) + slack >= b`, zero-padded to n columns.
+        let push = |coef: [f64; 4], slack: Option<usize>, b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
+            av.extend_from_slice(&coef);
+            for j in 0..n_soft {
+                av.push(if slack == Some(j) { 1.0 } else { 0.0 });
+            }
             bv.push(b);
         };
         if !self.settings.relax_bounds {
-            push([1.0, 0.0, 0.0, 0.0], -lim.u1_max, &mut self.a, &mut self.b);
-            push([-1.0, 0.0, 0.0, 0.0], -lim.u1_max, &mut self.a, &mut self.b);
-            push([0.0, 1.0, 0.0, 0.0], -lim.u2_max, &mut self.a, &mut self.b);
-            push([0.0, -1.0, 0.0, 0.0], -lim.u2_max, &mut self.a, &mut self.b);
+            push([1.0, 0.0, 0.0, 0.0], None, -lim.u1_max, &mut self.a, &mut self.b);
+            push([-1.0, 0.0, 0.0, 0.0], None, -lim.u1_max, &mut self.a, &mut self.b);
+            push([0.0, 1.0, 0.0, 0.0], None, -lim.u2_max, &mut self.a, &mut self.b);
+            push([0.0, -1.0, 0.0, 0.0], None, -lim.u2_max, &mut self.a, &mut self.b);
         }
-        for r in &self.hard {
-            push([r.a[0], r.a[1], 0.0, 0.0], -r.c, &mut self.a, &mut self.b);
+        let mut next_slack = 0;
+        for (r, &soft) in self.hard.iter().zip(&self.soft) {
+            let slack = soft.then(|| {
+                next_slack += 1;
+                next_slack - 1
+            });
+            push([r.a[0], r.a[1], 0.0, 0.0], slack, -r.c, &mut self.a, &mut self.b);
         }
         let clf = ClfRows::toward(s, dest, lim.v_max, g.slow_radius, g.clf_eps);
         let e = clf.heading_error;
         let ev = clf.speed_error;
         // 2 e u1 + eps e² <= delta1  <=>  -2 e u1 + delta1 >= eps e².
-        push([-2.0 * e, 0.0, 1.0, 0.0], clf.eps * e * e, &mut self.a, &mut self.b);
-        push([0.0, -2.0 * ev, 0.0, 1.0], clf.eps * ev * ev, &mut self.a, &mut self.b);
-        let problem = QpProblem::diagonal(&HESSIAN_DIAGONAL, &LINEAR, &self.a, &self.b);
+        push([-2.0 * e, 0.0, 1.0, 0.0], None, clf.eps * e * e, &mut self.a, &mut self.b);
+        push([0.0, -2.0 * ev, 0.0, 1.0], None, clf.eps * ev * ev, &mut self.a, &mut self.b);
+        let m = self.b.len();
+        if n > self.solver.max_vars() || m > self.solver.max_rows() {
+            // More active obstacles than sized for: grow once, then reuse.
+            self.solver = QpSolver::new(n.max(self.solver.max_vars()), m.max(self.solver.max_rows()));
+        }
+        let problem = QpProblem::diagonal(&self.diagonal, &self.linear, &self.a, &self.b);
         match self.solver.solve(&problem)? {
             QpStatus::Solved => {
                 let x = self.solver.x();

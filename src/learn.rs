@@ -55,6 +55,14 @@ pub struct LearnSettings {
     pub combine: Combine,
     /// SVM parameters (default: the paper's kernel, C = 1, balanced weights).
     pub svm: SvmParams,
+    /// Keep the infeasible states of every earlier iteration in the training set (default: true).
+    ///
+    /// Sound at horizon 1: a row added to an infeasible QP leaves it infeasible.
+    pub keep_negatives: bool,
+    /// Extra sampling batches (each `rate_samples` states) drawn when a class is
+    /// short of half the training and accuracy counts (default: 4). They feed the
+    /// SVM only; the rate is measured on the first batch.
+    pub top_up_batches: usize,
 }
 
 impl LearnSettings {
@@ -70,8 +78,10 @@ impl LearnSettings {
             ],
             test_samples: 25_000,
             generalization_samples: 20_000,
-            combine: Combine::Join,
+            combine: Combine::Replace,
             svm: SvmParams::default(),
+            keep_negatives: true,
+            top_up_batches: 4,
         }
     }
 
@@ -214,6 +224,8 @@ pub struct Trained {
     pub models: Vec<SvmModel>,
     /// Indices into `models` of the hypersurfaces whose rows the final QP uses.
     pub active: Vec<usize>,
+    /// The 1-based iteration that fitted each model.
+    pub model_iterations: Vec<usize>,
     /// Samples of each iteration with labels (for the Fig. 5 scatter).
     pub samples: Vec<Vec<([f64; 4], i8)>>,
     /// Final evaluation.
@@ -294,6 +306,7 @@ pub fn train(
     let mut table = Vec::new();
     let mut models: Vec<SvmModel> = Vec::new();
     let mut active: Vec<usize> = Vec::new();
+    let mut model_iterations = Vec::new();
     let mut all_samples = Vec::new();
     for k in 0..settings.max_iterations {
         let counts = settings.counts(k);
@@ -322,7 +335,21 @@ pub fn train(
             table.push(row);
             break;
         }
-        let (tr, te) = balanced_split(&labelled, counts.train, counts.accuracy);
+        let needed = (counts.train + counts.accuracy) / 2;
+        let mut pool = labelled.clone();
+        let mut batch = 0;
+        while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < settings.top_up_batches {
+            batch += 1;
+            let extra = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 16 + batch as u64));
+            let (extra_labels, _, _) = label_counts(&setting, &extra)?;
+            pool.extend(extra.iter().zip(&extra_labels).map(|(z, l)| (*z, l.as_i8())));
+        }
+        if settings.keep_negatives {
+            for earlier in &all_samples[..all_samples.len() - 1] {
+                pool.extend(earlier.iter().filter(|s: &&([f64; 4], i8)| s.1 == -1).copied());
+            }
+        }
+        let (tr, te) = balanced_split(&pool, counts.train, counts.accuracy);
         let x: Vec<f64> = tr.iter().flat_map(|(z, _)| z.iter().copied()).collect();
         let y: Vec<f64> = tr.iter().map(|(_, l)| f64::from(*l)).collect();
         let model = fit(&x, 4, &y, &settings.svm)?;
@@ -336,6 +363,7 @@ pub fn train(
         row.support_vectors = model.support_vectors.len();
         table.push(row);
         models.push(model);
+        model_iterations.push(k + 1);
         match settings.combine {
             Combine::Join => active.push(models.len() - 1),
             Combine::Replace => active = vec![models.len() - 1],
@@ -351,6 +379,7 @@ pub fn train(
         table,
         models,
         active,
+        model_iterations,
         samples: all_samples,
         evaluation,
     })
@@ -400,4 +429,65 @@ pub fn evaluate(
         generalization_h_nonnegative: Measured::new(gen_h_ok, gen_in_c),
         coverage: Measured::new(covered, feasible_plain),
     })
+}
+
+fn thousands(n: usize) -> String {
+    if n >= 1000 {
+        let k = n as f64 / 1000.0;
+        if (k - k.round()).abs() < 1e-9 { format!("{}k", k.round()) } else { format!("{k:.1}k") }
+    } else {
+        n.to_string()
+    }
+}
+
+/// The training table in the layout of the paper's Tables I/II, then the test rows.
+pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
+    let mut out = String::from("iter. | QP inf. rate | classi. accu. | train | test\n");
+    out.push_str("------+--------------+---------------+-------+------------------\n");
+    for r in table {
+        let acc = r.accuracy.map(|a| format!("{a:.4}")).unwrap_or_else(|| "-".into());
+        out.push_str(&format!(
+            "{:<5} | {:<12.4} | {:<13} | {:<5} | {} ({})   [{} infeasible of {} admissible]\n",
+            r.iteration,
+            r.infeasibility_rate,
+            acc,
+            thousands(r.train),
+            thousands(r.accuracy_samples),
+            thousands(r.sampled),
+            r.infeasible,
+            r.admissible
+        ));
+    }
+    let e = evaluation;
+    out.push_str(&format!(
+        "test  | {:<12.4} |               |       | {}   [{} infeasible of {} admissible]\n",
+        e.in_band_rate.value,
+        thousands(e.in_band_rate.of),
+        e.in_band_rate.count,
+        e.in_band_rate.of
+    ));
+    out.push_str(&format!(
+        "gen.  | {:<12.4} | {:<13.4} |       | {}   [H >= 0 on {} of {}]\n",
+        e.generalization_rate.value,
+        e.generalization_h_nonnegative.value,
+        thousands(e.generalization_h_nonnegative.of),
+        e.generalization_h_nonnegative.count,
+        e.generalization_h_nonnegative.of
+    ));
+    out.push_str(&format!(
+        "coverage (not in the paper): {:.4} ({} of {} plain-feasible states admitted)\n",
+        e.coverage.value, e.coverage.count, e.coverage.of
+    ));
+    out
+}
+
+/// The evaluation as lines of text.
+pub fn format_evaluation(e: &Evaluation) -> String {
+    format!(
+        "in-band infeasibility rate: {:.6} ({} of {} admissible)\ngeneralization infeasibility rate: {:.6} ({} of {})\ngeneralization H >= 0: {:.6} ({} of {})\ncoverage: {:.6} ({} of {})",
+        e.in_band_rate.value, e.in_band_rate.count, e.in_band_rate.of,
+        e.generalization_rate.value, e.generalization_rate.count, e.generalization_rate.of,
+        e.generalization_h_nonnegative.value, e.generalization_h_nonnegative.count, e.generalization_h_nonnegative.of,
+        e.coverage.value, e.coverage.count, e.coverage.of
+    )
 }

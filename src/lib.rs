@@ -6,6 +6,7 @@ pub mod hocbf;
 pub mod io;
 pub mod label;
 pub mod lp2d;
+pub mod model;
 pub mod plot;
 pub mod qp;
 pub mod scenario;

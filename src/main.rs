@@ -7,7 +7,11 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
-use feasible::figures::{LabelledRun, controls_svg, runs_map_svg};
+use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
+use feasible::learn::{evaluate, format_evaluation, format_table, train};
+use feasible::model::{ModelFile, model_file, training_setup};
+use feasible::sim::TypeConstraint;
+use indicatif::{ProgressBar, ProgressStyle};
 use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
 use feasible::label::LabelSetting;
 use feasible::scenario::Scenario;
@@ -27,6 +31,43 @@ enum Command {
     Simulate(SimulateArgs),
     /// Label states (CSV `dx,dy,theta,v` relative to the training obstacle) as 1, -1 or 0.
     Label(LabelArgs),
+    /// Learn a feasibility constraint by feedback training (paper Tables I/II) and write the model.
+    Train(TrainArgs),
+    /// Measure a learned constraint: in-band rate, generalization, coverage (SPEC §9).
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Built-in scenario name or a TOML file with a [training] table.
+    scenario: String,
+    /// Model file to write (JSON).
+    #[arg(long, default_value = "model.json")]
+    out: PathBuf,
+    /// Seed of the sampling streams.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Also write the training scatter of every iteration (paper Fig. 5) into this folder.
+    #[arg(long)]
+    figures: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct EvaluateArgs {
+    /// Built-in scenario name or a TOML file with a [training] table.
+    scenario: String,
+    /// Model file written by `train`.
+    #[arg(long)]
+    constraint: String,
+    /// Samples in band and in the generalization band.
+    #[arg(long, default_value_t = 25_000)]
+    samples: usize,
+    /// Seed.
+    #[arg(long, default_value_t = 2)]
+    seed: u64,
 }
 
 #[derive(clap::Args)]
@@ -45,6 +86,12 @@ struct SimulateArgs {
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: PathBuf,
+    /// Learned constraint (model file from `train`).
+    #[arg(long)]
+    constraint: Option<String>,
+    /// Run every test case of the scenario (destinations a-h, irregular cases) into one figure.
+    #[arg(long)]
+    all_destinations: bool,
 }
 
 #[derive(clap::Args)]
@@ -57,6 +104,9 @@ struct LabelArgs {
     /// Input CSV (default: standard input).
     #[arg(long)]
     input: Option<PathBuf>,
+    /// Learned constraint in the QP and in admissibility.
+    #[arg(long)]
+    constraint: Option<String>,
 }
 
 fn parse_point(s: &str) -> Result<[f64; 2], String> {
@@ -83,29 +133,76 @@ fn write_file(dir: &Path, name: &str, contents: &[u8]) -> Result<()> {
     Ok(())
 }
 
+fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<TypeConstraint>> {
+    Ok(match path {
+        Some(p) => vec![ModelFile::load(p)?.constraint_for(scenario)?],
+        None => Vec::new(),
+    })
+}
+
 fn run_simulate(args: SimulateArgs) -> Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
-    let spec = RunSpec {
-        start: scenario.start,
-        destination: args.destination.unwrap_or(scenario.destination),
-        seed: args.seed,
-        relax_bounds: args.relax_bounds,
+    let constraints = load_constraints(&scenario, &args.constraint)?;
+    let controller_name = if constraints.is_empty() { "plain CBF-CLF-QP" } else { "with learned feasibility constraint" };
+    if args.all_destinations && args.destination.is_some() {
+        bail!("--destination and --all-destinations exclude each other");
+    }
+    let cases: Vec<(String, [f64; 4], [f64; 2])> = if args.all_destinations {
+        if scenario.cases.is_empty() {
+            bail!("scenario `{}` has no [[cases]] for --all-destinations", scenario.name);
+        }
+        scenario.cases.iter().map(|c| (c.name.clone(), scenario.case_start(c), c.destination)).collect()
+    } else {
+        let d = args.destination.unwrap_or(scenario.destination);
+        vec![(format!("({}, {})", d[0], d[1]), scenario.start, d)]
     };
-    let traj = simulate(&scenario, &[], &spec)?;
+    let mut trajectories = Vec::new();
+    for (name, start, destination) in &cases {
+        let spec = RunSpec {
+            start: *start,
+            destination: *destination,
+            seed: args.seed,
+            relax_bounds: args.relax_bounds,
+        };
+        trajectories.push((name.clone(), simulate(&scenario, &constraints, &spec)?));
+    }
     create_dir(&args.out)?;
-    write_file(&args.out, "trajectory.csv", trajectory_csv(&traj).as_bytes())?;
-    let runs = [LabelledRun {
-        label: format!("({}, {})", spec.destination[0], spec.destination[1]),
-        trajectory: &traj,
-    }];
-    let title = format!("{}: plain CBF-CLF-QP, seed {}", scenario.name, args.seed);
+    let runs: Vec<LabelledRun<'_>> = trajectories
+        .iter()
+        .map(|(label, t)| LabelledRun { label: label.clone(), trajectory: t })
+        .collect();
+    let title = format!("{}: {controller_name}, seed {}", scenario.name, args.seed);
+    if args.all_destinations {
+        let mut table = String::from("case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance\n");
+        for (name, t) in &trajectories {
+            let csv_name = format!("trajectory_{name}.csv");
+            write_file(&args.out, &csv_name, trajectory_csv(t).as_bytes())?;
+            table.push_str(&format!(
+                "{name},{},{},{},{},{},{},{},{}\n",
+                t.destination[0],
+                t.destination[1],
+                t.infeasible_at.is_none(),
+                t.infeasible_at.map(|v| v.to_string()).unwrap_or_default(),
+                t.min_clearance,
+                t.arrival_time.is_some(),
+                t.arrival_time.map(|v| v.to_string()).unwrap_or_default(),
+                t.final_distance
+            ));
+            println!("{name}: {}", t.summary());
+        }
+        write_file(&args.out, "outcomes.csv", table.as_bytes())?;
+        let ok = trajectories.iter().filter(|(_, t)| t.succeeded()).count();
+        println!("{ok}/{} cases feasible, clear and arrived", trajectories.len());
+    } else {
+        write_file(&args.out, "trajectory.csv", trajectory_csv(&trajectories[0].1).as_bytes())?;
+        println!("{}", trajectories[0].1.summary());
+    }
     write_file(&args.out, "trajectory.svg", runs_map_svg(&scenario, &title, &runs)?.as_bytes())?;
     write_file(
         &args.out,
         "controls.svg",
         controls_svg(&scenario, &title, &runs, args.relax_bounds)?.as_bytes(),
     )?;
-    println!("{}", traj.summary());
     Ok(())
 }
 
@@ -114,7 +211,11 @@ fn run_label(args: LabelArgs) -> Result<()> {
         bail!("--horizon must be at least 1");
     }
     let scenario = Scenario::load(&args.scenario)?;
-    let setting = LabelSetting::from_scenario(&scenario, Some(args.horizon))?;
+    let mut setting = LabelSetting::from_scenario(&scenario, Some(args.horizon))?;
+    setting.surfaces = load_constraints(&scenario, &args.constraint)?
+        .into_iter()
+        .flat_map(|c| c.surfaces)
+        .collect();
     let (text, name) = match &args.input {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -137,11 +238,86 @@ fn run_label(args: LabelArgs) -> Result<()> {
     Ok(())
 }
 
+fn progress_bar(total: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(what.to_owned());
+    bar
+}
+
+fn run_train(args: TrainArgs) -> Result<()> {
+    let scenario = Scenario::load(&args.scenario)?;
+    let pool = thread_pool(args.threads)?;
+    let trained = pool.install(|| -> Result<_> {
+        let (setting, learn) = training_setup(&scenario)?;
+        let bar = progress_bar(learn.max_iterations as u64 + 1, "train");
+        let tick = |phase: &str, done: usize, _total: usize| {
+            bar.set_position(done as u64);
+            bar.set_message(phase.to_owned());
+        };
+        let generalization_band = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+        let trained = train(&setting, generalization_band, &learn, args.seed, &tick)?;
+        bar.finish_and_clear();
+        Ok((setting, learn, trained))
+    })?;
+    let (setting, learn, trained) = trained;
+    print!("{}", format_table(&trained.table, &trained.evaluation));
+    let model = model_file(&scenario, &setting, &learn, &trained, args.seed)?;
+    let json = serde_json::to_string_pretty(&model)?;
+    write_atomic(&args.out, json.as_bytes())?;
+    if let Some(dir) = &args.figures {
+        create_dir(dir)?;
+        for (k, samples) in trained.samples.iter().enumerate() {
+            let svg = training_scatter_svg(
+                &format!("{}: training samples, iteration {}", scenario.name, k + 1),
+                setting.reference,
+                &setting.disks,
+                scenario.sensor.margin,
+                samples,
+            )?;
+            write_file(dir, &format!("training_iter{}.svg", k + 1), svg.as_bytes())?;
+        }
+    }
+    println!("model written to {}", args.out.display());
+    Ok(())
+}
+
+fn run_evaluate(args: EvaluateArgs) -> Result<()> {
+    if args.samples == 0 {
+        bail!("--samples must be at least 1");
+    }
+    let scenario = Scenario::load(&args.scenario)?;
+    let mut setting = LabelSetting::from_scenario(&scenario, None)?;
+    let model = ModelFile::load(&args.constraint)?;
+    setting.surfaces = model.constraint_for(&scenario)?.surfaces;
+    let generalization_band = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+    let e = evaluate(&setting, generalization_band, args.samples, args.samples, args.seed)?;
+    println!("{}", format_evaluation(&e));
+    Ok(())
+}
+
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    if threads == Some(0) {
+        bail!("--threads must be at least 1");
+    }
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        b = b.num_threads(n);
+    }
+    Ok(b.build()?)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(a) => run_simulate(a),
         Command::Label(a) => run_label(a),
+        Command::Train(a) => run_train(a),
+        Command::Evaluate(a) => run_evaluate(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

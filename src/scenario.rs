@@ -151,6 +151,9 @@ pub struct TrainingSpec {
     pub speed: [f64; 2],
     /// Destination the CLFs drive to while labelling; the scenario's when absent.
     pub destination: Option<[f64; 2]>,
+    /// Feedback-loop settings; when absent, the paper's Table I counts at
+    /// horizon 1 and Table II counts otherwise.
+    pub learning: Option<crate::learn::LearnSettings>,
 }
 
 /// A scenario file.
@@ -371,6 +374,9 @@ impl Scenario {
                 finite("training.destination[0]", d[0])?;
                 finite("training.destination[1]", d[1])?;
             }
+            if let Some(l) = &t.learning {
+                l.validate().map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
+            }
         }
         Ok(())
     }
@@ -386,6 +392,7 @@ impl Scenario {
             limits: self.limits,
             gains: self.gains,
             relax_bounds,
+            ..ControllerSettings::default()
         }
     }
 
@@ -399,6 +406,15 @@ impl Scenario {
     /// The start state of a case.
     pub fn case_start(&self, case: &Case) -> RobotState {
         case.start.unwrap_or(self.start)
+    }
+
+    /// The feedback-loop settings of `[training]` (see [`TrainingSpec::learning`]).
+    pub fn learn_settings(&self) -> Option<crate::learn::LearnSettings> {
+        self.training.as_ref().map(|t| match &t.learning {
+            Some(l) => l.clone(),
+            None if t.horizon == 1 => crate::learn::LearnSettings::table_one(),
+            None => crate::learn::LearnSettings::table_two(),
+        })
     }
 
     /// The learning destination (SPEC §8).
