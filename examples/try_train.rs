@@ -13,6 +13,9 @@ fn main() {
     let mut ls = if name == "robot-regular" { LearnSettings::table_one() } else { LearnSettings::table_two() };
     ls.combine = if combine == "join" { Combine::Join } else { Combine::Replace };
     ls.svm.negative_weight = wneg;
+    ls.svm.c = args.get(5).map(|s| s.parse().unwrap()).unwrap_or(1.0);
+    ls.boundary_share = args.get(6).map(|s| s.parse().unwrap()).unwrap_or(0.5);
+    ls.boundary_horizon = args.get(7).map(|s| s.parse().unwrap()).unwrap_or(1);
     let t0 = std::time::Instant::now();
     let tr = train(&set, sc.training.as_ref().unwrap().generalization_band, &ls, seed, &|_, _, _| {}).unwrap();
     for r in &tr.table { println!("{} rate {:.5} ({} of {}) acc {:?} train {} sv {}", r.iteration, r.infeasibility_rate, r.infeasible, r.admissible, r.accuracy, r.train, r.support_vectors); }

@@ -256,6 +256,12 @@ impl RobotController {
         &self.hard
     }
 
+    /// The last QP handed to the solver: Hessian diagonal, `A` (row-major) and `b`
+    /// of `min 0.5 x^T P x  s.t.  A x >= b` (for benchmarks and reference solvers).
+    pub fn last_problem(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.diagonal, &self.a, &self.b)
+    }
+
     /// Which of [`Self::hard_rows`] were relaxed (learned rows with `H < 0`).
     pub fn relaxed_rows(&self) -> &[bool] {
         &self.soft

@@ -7,6 +7,20 @@
 //! class-balanced training set, measure its accuracy on a class-balanced
 //! held-out set, and add its hypersurface. The final model is then tested in
 //! band (infeasibility rate), out of band (generalization) and for coverage.
+//!
+//! Choices the paper leaves open, decided by measurement on robot-regular
+//! (training seeds 1–3, destinations a–h, sensor seeds 0–2):
+//! - **Replace, keeping old negatives** ([`Combine::Replace`], `keep_negatives`):
+//!   the literal loop (surfaces joined, each trained on its own iteration's
+//!   samples only) ended with coverage 0.22–0.49 and a non-monotone rate, and
+//!   7/24 closed-loop successes. A state infeasible with fewer rows stays
+//!   infeasible with more (horizon 1), so every earlier negative remains a valid
+//!   training point for the surface that replaces the old one.
+//! - **Top-up sampling**: a class short of the training counts is filled from
+//!   extra batches (the paper's Table I trains on 0.8k and 0.6k samples in
+//!   iterations 2–3, which 10k/60k band samples at rates 0.05/0.006 cannot fill
+//!   class-balanced otherwise). The table's rate always uses the first batch.
+//! - **Balanced classes, equal weights, `C = 10`** (see [`LearnSettings::svm`]).
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -51,9 +65,12 @@ pub struct LearnSettings {
     pub test_samples: usize,
     /// Generalization-band samples (default: 20,000).
     pub generalization_samples: usize,
-    /// How hypersurfaces combine (default: join, see the module doc of `learn`).
+    /// How hypersurfaces combine (default: replace, see the module doc).
     pub combine: Combine,
-    /// SVM parameters (default: the paper's kernel, C = 1, balanced weights).
+    /// SVM parameters (default: the paper's kernel `k1 = 0.9`, `k2 = 0.4`,
+    /// `C = 10`, equal class weights on class-balanced sets). `C` is not given
+    /// in the paper; measured on robot-regular destinations a–h × 3 sensor
+    /// seeds: `C = 1` reached 14/24, `C = 10` 18/24, `C = 100` 15–18/24.
     pub svm: SvmParams,
     /// Keep the infeasible states of every earlier iteration in the training set (default: true).
     ///
@@ -63,6 +80,19 @@ pub struct LearnSettings {
     /// short of half the training and accuracy counts (default: 4). They feed the
     /// SVM only; the rate is measured on the first batch.
     pub top_up_batches: usize,
+    /// States drawn near the current boundary, `0 <= H(z) < boundary_width`,
+    /// as a share of each iteration's rate samples (default: 0, off). They feed
+    /// the SVM only: closed-loop trajectories ride `H = 0`, where a uniform band
+    /// sample rarely lands (SPEC §11). Measured on robot-regular (share 0.5):
+    /// the loop no longer converges (rate 0.005–0.014 after 6 iterations), so
+    /// it is off by default.
+    pub boundary_share: f64,
+    /// Width of the boundary layer in units of `H`, whose SVM margin is 1 (default: 1).
+    pub boundary_width: f64,
+    /// Label horizon of the boundary states (default: 1, the table's horizon
+    /// for regular sets; a longer one asks that the boundary hold for that
+    /// many steps).
+    pub boundary_horizon: usize,
 }
 
 impl LearnSettings {
@@ -79,9 +109,15 @@ impl LearnSettings {
             test_samples: 25_000,
             generalization_samples: 20_000,
             combine: Combine::Replace,
-            svm: SvmParams::default(),
+            svm: SvmParams {
+                c: 10.0,
+                ..SvmParams::default()
+            },
             keep_negatives: true,
             top_up_batches: 4,
+            boundary_share: 0.0,
+            boundary_width: 1.0,
+            boundary_horizon: 1,
         }
     }
 
@@ -281,6 +317,29 @@ fn balanced_split(
     (tr, te)
 }
 
+/// Up to `n` band states with `0 <= H(z) < width` for every surface of `setting`
+/// (rejection sampling, at most `50 n` draws).
+fn boundary_samples(setting: &LabelSetting, n: usize, width: f64, seed: u64) -> Vec<[f64; 4]> {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n.saturating_mul(50) {
+        if out.len() == n {
+            break;
+        }
+        let z = setting.sample(&mut rng, setting.band);
+        let s = setting.world_state(&z);
+        let f = crate::controller::static_features(&s, setting.reference);
+        let near = setting.surfaces.iter().all(|h| {
+            let v = h.value_gradient(&f).0;
+            (0.0..width).contains(&v)
+        });
+        if near {
+            out.push(z);
+        }
+    }
+    out
+}
+
 /// Labels `states` with `setting` and counts.
 fn label_counts(setting: &LabelSetting, states: &[[f64; 4]]) -> Result<(Vec<Label>, usize, usize), LearnError> {
     let labels = setting.label_all(states)?;
@@ -343,6 +402,17 @@ pub fn train(
             let extra = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 16 + batch as u64));
             let (extra_labels, _, _) = label_counts(&setting, &extra)?;
             pool.extend(extra.iter().zip(&extra_labels).map(|(z, l)| (*z, l.as_i8())));
+        }
+        if !setting.surfaces.is_empty() && settings.boundary_share > 0.0 {
+            let wanted = (counts.rate_samples as f64 * settings.boundary_share).round() as usize;
+            let near = boundary_samples(&setting, wanted, settings.boundary_width, seed_for(seed, k, 64));
+            let mut at_boundary = setting.clone();
+            at_boundary.horizon = settings.boundary_horizon.max(1);
+            let (near_labels, _, _) = label_counts(&at_boundary, &near)?;
+            // Boundary states go first so the balanced split sees them.
+            let mut front: Vec<([f64; 4], i8)> = near.iter().zip(&near_labels).map(|(z, l)| (*z, l.as_i8())).collect();
+            front.append(&mut pool);
+            pool = front;
         }
         if settings.keep_negatives {
             for earlier in &all_samples[..all_samples.len() - 1] {

@@ -1,5 +1,6 @@
 //! feasible
 pub mod barrier;
+pub mod bench;
 pub mod controller;
 pub mod figures;
 pub mod hocbf;

@@ -35,6 +35,21 @@ enum Command {
     Train(TrainArgs),
     /// Measure a learned constraint: in-band rate, generalization, coverage (SPEC §9).
     Evaluate(EvaluateArgs),
+    /// Benchmarks: QP solve vs Clarabel, label throughput, SVM fit, training, memory.
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Smaller counts (seconds instead of a minute).
+    #[arg(long)]
+    quick: bool,
+    /// Skip the end-to-end robot-irregular training.
+    #[arg(long)]
+    skip_irregular: bool,
 }
 
 #[derive(clap::Args)]
@@ -300,6 +315,21 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_bench(args: BenchArgs) -> Result<()> {
+    let quiet = args.json;
+    let report = feasible::bench::run(args.quick, args.skip_irregular, &|phase| {
+        if !quiet {
+            eprintln!("bench: {phase}");
+        }
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     if threads == Some(0) {
         bail!("--threads must be at least 1");
@@ -318,6 +348,7 @@ fn main() -> ExitCode {
         Command::Label(a) => run_label(a),
         Command::Train(a) => run_train(a),
         Command::Evaluate(a) => run_evaluate(a),
+        Command::Bench(a) => run_bench(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,310 @@
+//! The `feasible bench` measurements: our QP solver against Clarabel on the
+//! same robot CBF-QPs, label throughput, SVM fit times, end-to-end training
+//! and peak memory. Inputs are captured from the shipped scenarios, so both
+//! solvers see identical problems in one run.
+
+use std::time::Instant;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use serde::Serialize;
+
+use crate::controller::{QpOutcome, RobotController};
+use crate::label::{Label, LabelSetting};
+use crate::learn::train;
+use crate::model::training_setup;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::system::RobotState;
+
+/// Median and spread of repeated timings, in nanoseconds per item.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Timing {
+    /// Median over batches.
+    pub median_ns: f64,
+    /// 10th percentile.
+    pub p10_ns: f64,
+    /// 90th percentile.
+    pub p90_ns: f64,
+}
+
+fn timing(mut per_item: Vec<f64>) -> Timing {
+    per_item.sort_by(f64::total_cmp);
+    let at = |q: f64| per_item[((per_item.len() - 1) as f64 * q).round() as usize];
+    Timing {
+        median_ns: at(0.5),
+        p10_ns: at(0.1),
+        p90_ns: at(0.9),
+    }
+}
+
+/// Everything `feasible bench` reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchReport {
+    /// Robot QPs in the captured set.
+    pub qp_count: usize,
+    /// Our solver, rows built and solved, per robot QP: median ns.
+    pub qp_solve_ns_median: f64,
+    /// Our solver timing.
+    pub qp_solve: Timing,
+    /// Our solver on the prebuilt matrices only (no row building).
+    pub qp_solve_only: Timing,
+    /// Clarabel on the same QPs (matrices prebuilt, solver set up and solved each time).
+    pub clarabel: Timing,
+    /// Clarabel's median over ours (rows built and solved).
+    pub clarabel_ratio: f64,
+    /// QPs where the two verdicts differ.
+    pub verdict_mismatches: usize,
+    /// Largest optimum difference on QPs both solved.
+    pub max_optimum_difference: f64,
+    /// Labels per second at horizon 1: one thread, all threads.
+    pub labels_per_s_h1: [f64; 2],
+    /// Labels per second at horizon 60: one thread, all threads.
+    pub labels_per_s_h60: [f64; 2],
+    /// Threads used for "all".
+    pub threads: usize,
+    /// SVM fit seconds at (samples, seconds).
+    pub svm_fit_s: Vec<(usize, f64)>,
+    /// Wall seconds of `train robot-regular`.
+    pub train_regular_s: f64,
+    /// Wall seconds of `train robot-irregular` (None when skipped).
+    pub train_irregular_s: Option<f64>,
+    /// Peak resident memory in MB (VmHWM).
+    pub peak_memory_mb: Option<f64>,
+}
+
+/// Peak resident set size of this process in MB, from `/proc/self/status`.
+pub fn peak_memory_mb() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// A captured robot QP: state, active disk set, destination.
+struct Captured {
+    state: RobotState,
+    disks: Vec<crate::controller::ActiveDisk>,
+    destination: [f64; 2],
+}
+
+fn capture(setting: &LabelSetting, n: usize) -> Vec<Captured> {
+    setting
+        .sample_many(n, setting.band, 99)
+        .into_iter()
+        .map(|z| Captured {
+            state: setting.world_state(&z),
+            disks: setting.disks.clone(),
+            destination: setting.destination,
+        })
+        .collect()
+}
+
+fn clarabel_solve(diag: &[f64], a: &[f64], b: &[f64]) -> Option<Vec<f64>> {
+    let n = diag.len();
+    let m = b.len();
+    let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), diag.to_vec());
+    let rows: Vec<Vec<f64>> = (0..m).map(|i| a[i * n..(i + 1) * n].iter().map(|v| -v).collect()).collect();
+    let a_csc = CscMatrix::from(&rows);
+    let rhs: Vec<f64> = b.iter().map(|v| -v).collect();
+    let q = vec![0.0; n];
+    let settings = DefaultSettingsBuilder::default().verbose(false).build().ok()?;
+    let mut solver = DefaultSolver::new(&p, &q, &a_csc, &rhs, &[NonnegativeConeT(m)], settings).ok()?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => Some(solver.solution.x.clone()),
+        _ => None,
+    }
+}
+
+/// Runs every measurement; `quick` shrinks the counts, `skip_irregular` skips its training.
+pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result<BenchReport, crate::learn::LearnError> {
+    let scenario_err = |e: ScenarioError| crate::learn::LearnError::Settings {
+        field: "scenario".into(),
+        value: e.to_string(),
+        expected: "a built-in scenario".into(),
+    };
+    let regular = Scenario::load("robot-regular").map_err(scenario_err)?;
+    let irregular = Scenario::load("robot-irregular").map_err(scenario_err)?;
+    let (reg_setting, reg_learn) = training_setup(&regular).map_err(scenario_err)?;
+    let (irr_setting, irr_learn) = training_setup(&irregular).map_err(scenario_err)?;
+
+    progress("QP solve: ours vs Clarabel");
+    let n_qp = if quick { 500 } else { 2000 };
+    let mut captured = capture(&reg_setting, n_qp / 2);
+    captured.extend(capture(&irr_setting, n_qp / 2));
+    let mut ctl = RobotController::new(regular.controller_settings(false), 4);
+    let mut problems = Vec::with_capacity(captured.len());
+    let mut ours = Vec::with_capacity(captured.len());
+    for c in &captured {
+        let out = ctl.solve(&c.state, c.destination, &c.disks, &[])?;
+        let (d, a, b) = ctl.last_problem();
+        problems.push((d.to_vec(), a.to_vec(), b.to_vec()));
+        ours.push(out);
+    }
+    let batches = if quick { 11 } else { 31 };
+    let mut built_and_solved = Vec::new();
+    for _ in 0..batches {
+        let t0 = Instant::now();
+        for c in &captured {
+            let out = ctl.solve(&c.state, c.destination, &c.disks, &[])?;
+            std::hint::black_box(out);
+        }
+        built_and_solved.push(t0.elapsed().as_nanos() as f64 / captured.len() as f64);
+    }
+    let mut solver = crate::qp::QpSolver::new(8, 16);
+    let mut solve_only = Vec::new();
+    for _ in 0..batches {
+        let t0 = Instant::now();
+        for (d, a, b) in &problems {
+            let q = [0.0; 8];
+            let pr = crate::qp::QpProblem::diagonal(d, &q[..d.len()], a, b);
+            std::hint::black_box(solver.solve(&pr).map_err(crate::controller::ControlError::from)?);
+        }
+        solve_only.push(t0.elapsed().as_nanos() as f64 / problems.len() as f64);
+    }
+    let clarabel_batches = if quick { 3 } else { 5 };
+    let mut clarabel_times = Vec::new();
+    let (mut mismatches, mut max_diff) = (0usize, 0.0f64);
+    for batch in 0..clarabel_batches {
+        let t0 = Instant::now();
+        for (k, (d, a, b)) in problems.iter().enumerate() {
+            let x = std::hint::black_box(clarabel_solve(d, a, b));
+            if batch == 0 {
+                match (&ours[k], x) {
+                    (QpOutcome::Feasible { u, .. }, Some(x)) => {
+                        max_diff = max_diff.max((u[0] - x[0]).abs()).max((u[1] - x[1]).abs());
+                    }
+                    (QpOutcome::Infeasible, None) => {}
+                    _ => mismatches += 1,
+                }
+            }
+        }
+        clarabel_times.push(t0.elapsed().as_nanos() as f64 / problems.len() as f64);
+    }
+    let qp_solve = timing(built_and_solved);
+    let clarabel = timing(clarabel_times);
+
+    progress("labelling throughput");
+    let threads = rayon::current_num_threads();
+    let label_rate = |setting: &LabelSetting, n: usize, threads: usize| -> Result<f64, crate::learn::LearnError> {
+        let states = setting.sample_many(n, setting.band, 5);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| crate::learn::LearnError::Settings {
+                field: "threads".into(),
+                value: e.to_string(),
+                expected: "a thread pool".into(),
+            })?;
+        let t0 = Instant::now();
+        let labels = pool.install(|| setting.label_all(&states))?;
+        std::hint::black_box(labels);
+        Ok(n as f64 / t0.elapsed().as_secs_f64())
+    };
+    let n1 = if quick { 20_000 } else { 200_000 };
+    let n60 = if quick { 1_000 } else { 10_000 };
+    let mut irr60 = irr_setting.clone();
+    irr60.horizon = 60;
+    let labels_per_s_h1 = [label_rate(&reg_setting, n1, 1)?, label_rate(&reg_setting, n1, threads)?];
+    let labels_per_s_h60 = [label_rate(&irr60, n60, 1)?, label_rate(&irr60, n60, threads)?];
+
+    progress("SVM fit");
+    let sizes: &[usize] = if quick { &[2_000, 20_000] } else { &[2_000, 20_000, 100_000] };
+    let largest = *sizes.last().unwrap_or(&2_000);
+    // A class-balanced pool of labelled band states (horizon 1).
+    let mut pos = Vec::new();
+    let mut neg = Vec::new();
+    let mut seed = 11;
+    while neg.len() < largest / 2 {
+        let states = reg_setting.sample_many(100_000, reg_setting.band, seed);
+        seed += 1;
+        for (z, l) in states.iter().zip(reg_setting.label_all(&states)?) {
+            match l {
+                Label::Feasible if pos.len() < largest / 2 => pos.push(*z),
+                Label::Infeasible => neg.push(*z),
+                _ => {}
+            }
+        }
+    }
+    let mut svm_fit_s = Vec::new();
+    for &n in sizes {
+        let half = n / 2;
+        let mut x = Vec::with_capacity(n * 4);
+        let mut y = Vec::with_capacity(n);
+        for i in 0..half {
+            x.extend_from_slice(&pos[i]);
+            y.push(1.0);
+            x.extend_from_slice(&neg[i]);
+            y.push(-1.0);
+        }
+        let t0 = Instant::now();
+        std::hint::black_box(crate::svm::fit(&x, 4, &y, &reg_learn.svm)?);
+        svm_fit_s.push((n, t0.elapsed().as_secs_f64()));
+    }
+
+    progress("train robot-regular");
+    let t0 = Instant::now();
+    let generalization = |s: &Scenario| s.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+    train(&reg_setting, generalization(&regular), &reg_learn, 1, &|_, _, _| {})?;
+    let train_regular_s = t0.elapsed().as_secs_f64();
+    let train_irregular_s = if skip_irregular {
+        None
+    } else {
+        progress("train robot-irregular");
+        let t0 = Instant::now();
+        train(&irr_setting, generalization(&irregular), &irr_learn, 1, &|_, _, _| {})?;
+        Some(t0.elapsed().as_secs_f64())
+    };
+    Ok(BenchReport {
+        qp_count: problems.len(),
+        qp_solve_ns_median: qp_solve.median_ns,
+        qp_solve,
+        qp_solve_only: timing(solve_only),
+        clarabel,
+        clarabel_ratio: clarabel.median_ns / qp_solve.median_ns,
+        verdict_mismatches: mismatches,
+        max_optimum_difference: max_diff,
+        labels_per_s_h1,
+        labels_per_s_h60,
+        threads,
+        svm_fit_s,
+        train_regular_s,
+        train_irregular_s,
+        peak_memory_mb: peak_memory_mb(),
+    })
+}
+
+impl BenchReport {
+    /// Human-readable lines.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        s.push_str(&format!(
+            "robot CBF-QP ({} captured QPs): ours {:.0} ns median (p10 {:.0}, p90 {:.0}) rows built and solved; {:.0} ns solve only\n",
+            self.qp_count, self.qp_solve.median_ns, self.qp_solve.p10_ns, self.qp_solve.p90_ns, self.qp_solve_only.median_ns
+        ));
+        s.push_str(&format!(
+            "Clarabel on the same QPs: {:.0} ns median (p10 {:.0}, p90 {:.0}); ratio {:.1}x; verdict mismatches {}; max |u| difference {:.2e}\n",
+            self.clarabel.median_ns, self.clarabel.p10_ns, self.clarabel.p90_ns, self.clarabel_ratio, self.verdict_mismatches, self.max_optimum_difference
+        ));
+        s.push_str(&format!(
+            "labels/s horizon 1: {:.0} (1 thread), {:.0} ({} threads), scaling {:.2}x\n",
+            self.labels_per_s_h1[0], self.labels_per_s_h1[1], self.threads, self.labels_per_s_h1[1] / self.labels_per_s_h1[0]
+        ));
+        s.push_str(&format!(
+            "labels/s horizon 60: {:.0} (1 thread), {:.0} ({} threads), scaling {:.2}x\n",
+            self.labels_per_s_h60[0], self.labels_per_s_h60[1], self.threads, self.labels_per_s_h60[1] / self.labels_per_s_h60[0]
+        ));
+        for (n, t) in &self.svm_fit_s {
+            s.push_str(&format!("SVM fit {n} samples: {t:.3} s\n"));
+        }
+        s.push_str(&format!("train robot-regular: {:.2} s\n", self.train_regular_s));
+        match self.train_irregular_s {
+            Some(t) => s.push_str(&format!("train robot-irregular: {t:.2} s\n")),
+            None => s.push_str("train robot-irregular: skipped\n"),
+        }
+        if let Some(m) = self.peak_memory_mb {
+            s.push_str(&format!("peak memory: {m:.0} MB\n"));
+        }
+        s
+    }
+}
