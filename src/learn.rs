@@ -57,7 +57,8 @@ pub struct IterationCounts {
 pub struct LearnSettings {
     /// Stop when the infeasibility rate is below this (default: 0.001).
     pub eps: f64,
-    /// Iteration limit (default: 6).
+    /// Iteration limit, counting the last measurement (default: 6, so at most 5 fits).
+    /// The final model is the set of surfaces with the lowest measured rate.
     pub max_iterations: usize,
     /// Counts per iteration; the last entry repeats (default: the paper's Table I).
     pub schedule: Vec<IterationCounts>,
@@ -131,6 +132,9 @@ impl LearnSettings {
             ],
             test_samples: 100_000,
             generalization_samples: 100_000,
+            // Measured at horizon 60 (seed 1): C = 1 converged in 4 iterations
+            // (rate 0.0006, test 0.00044); C = 10 oscillated (0.0022 to 0.19).
+            svm: SvmParams::default(),
             ..Self::table_one()
         }
     }
@@ -366,6 +370,8 @@ pub fn train(
     let mut models: Vec<SvmModel> = Vec::new();
     let mut active: Vec<usize> = Vec::new();
     let mut model_iterations = Vec::new();
+    // (measured rate, surfaces measured) of the best iteration so far.
+    let mut best: Option<(f64, Vec<usize>)> = None;
     let mut all_samples = Vec::new();
     for k in 0..settings.max_iterations {
         let counts = settings.counts(k);
@@ -390,7 +396,11 @@ pub fn train(
             support_vectors: 0,
         };
         all_samples.push(labelled.clone());
-        if rate < settings.eps || infeasible < 2 {
+        if k > 0 && best.as_ref().is_none_or(|(r, _)| rate <= *r) {
+            best = Some((rate, active.clone()));
+        }
+        // The last iteration only measures: a surface fitted there would go untested.
+        if rate < settings.eps || infeasible < 2 || k + 1 == settings.max_iterations {
             table.push(row);
             break;
         }
@@ -438,6 +448,15 @@ pub fn train(
             Combine::Join => active.push(models.len() - 1),
             Combine::Replace => active = vec![models.len() - 1],
         }
+        setting.surfaces = active
+            .iter()
+            .map(|&i| quadratic4(&models[i]))
+            .collect::<Result<_, _>>()?;
+    }
+    // At a long horizon a replacement can be worse than its predecessor (the
+    // closed loop changes with the rows); the final model is the best measured one.
+    if let Some((_, chosen)) = best {
+        active = chosen;
         setting.surfaces = active
             .iter()
             .map(|&i| quadratic4(&models[i]))

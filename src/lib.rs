@@ -10,6 +10,7 @@ pub mod lp2d;
 pub mod model;
 pub mod plot;
 pub mod qp;
+pub mod report;
 pub mod scenario;
 pub mod sensor;
 pub mod learn;

@@ -37,6 +37,24 @@ enum Command {
     Evaluate(EvaluateArgs),
     /// Benchmarks: QP solve vs Clarabel, label throughput, SVM fit, training, memory.
     Bench(BenchArgs),
+    /// Reproduce every experiment of the paper into DIR/report.html (the main job).
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(clap::Args)]
+struct ReproduceArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Sample counts divided by 10 (what the test suite runs).
+    #[arg(long)]
+    quick: bool,
+    /// Training seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Sensor seeds of the closed-loop runs, comma-separated.
+    #[arg(long, default_value = "0,1,2", value_delimiter = ',')]
+    sensor_seeds: Vec<u64>,
 }
 
 #[derive(clap::Args)]
@@ -330,6 +348,34 @@ fn run_bench(args: BenchArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_reproduce(args: ReproduceArgs) -> Result<()> {
+    if args.sensor_seeds.is_empty() {
+        bail!("--sensor-seeds needs at least one seed");
+    }
+    let opts = feasible::report::ReproduceOptions {
+        out: args.out.clone(),
+        quick: args.quick,
+        seed: args.seed,
+        sensor_seeds: args.sensor_seeds,
+    };
+    let bar = ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let r = feasible::report::reproduce(&opts, &|phase| bar.set_message(phase.to_owned()))?;
+    bar.finish_and_clear();
+    println!("Table I (robot-regular):");
+    print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
+    println!("Table II (robot-irregular):");
+    print!("{}", format_table(&r.irregular.table, &r.irregular.evaluation));
+    for (scenario, controller) in [("robot-regular", "plain"), ("robot-regular", "learned"), ("robot-irregular", "plain"), ("robot-irregular", "learned")] {
+        let sel: Vec<_> = r.outcomes.iter().filter(|o| o.scenario == scenario && o.controller == controller).collect();
+        let ok = sel.iter().filter(|o| o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()).count();
+        let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
+        println!("{scenario} {controller}: {ok}/{} runs feasible, clear and arrived; {infeasible} with an infeasible QP", sel.len());
+    }
+    println!("report: {} ({:.1} s)", args.out.join("report.html").display(), r.seconds);
+    Ok(())
+}
+
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     if threads == Some(0) {
         bail!("--threads must be at least 1");
@@ -349,6 +395,7 @@ fn main() -> ExitCode {
         Command::Train(a) => run_train(a),
         Command::Evaluate(a) => run_evaluate(a),
         Command::Bench(a) => run_bench(a),
+        Command::Reproduce(a) => run_reproduce(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,621 @@
+//! `feasible reproduce`: every experiment of the paper from the built-in
+//! defaults, into one self-contained HTML report (inline SVG, no network), a
+//! Markdown twin, and the tables as CSV and JSON.
+//!
+//! Experiments: Tables I and II (iteration rows, in-band test, generalization;
+//! SPEC §10), the plain and relaxed robot runs (Fig. 4), the training scatter
+//! (Fig. 5 and its irregular twin), destinations a–h with the learned
+//! constraint (Fig. 6), the irregular cases (Fig. 7).
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use thiserror::Error;
+
+use crate::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
+use crate::io::{IoError, create_dir, write_atomic};
+use crate::learn::{Evaluation, IterationRow, LearnError, LearnSettings, Trained, format_table, quadratic4, train};
+use crate::model::{ModelError, model_file, training_setup};
+use crate::plot::PlotError;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::sim::{RunSpec, SimError, Trajectory, TypeConstraint, simulate, trajectory_csv};
+
+/// Errors of `reproduce`.
+#[derive(Debug, Error)]
+pub enum ReportError {
+    /// Loading a built-in scenario.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// Training.
+    #[error(transparent)]
+    Learn(#[from] LearnError),
+    /// Simulation.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// Figures.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// Files.
+    #[error(transparent)]
+    Io(#[from] IoError),
+    /// Model file.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// JSON encoding.
+    #[error("JSON: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// Options of `reproduce`.
+#[derive(Clone, Debug)]
+pub struct ReproduceOptions {
+    /// Output folder.
+    pub out: PathBuf,
+    /// Sample counts divided by 10 (the test suite's end-to-end run).
+    pub quick: bool,
+    /// Training seed.
+    pub seed: u64,
+    /// Sensor seeds of the closed-loop runs.
+    pub sensor_seeds: Vec<u64>,
+}
+
+/// The paper's Table I/II rows (SPEC §10): `(rate, accuracy, train, test)`.
+pub struct PaperTable {
+    /// Iteration rows.
+    pub rows: &'static [(f64, f64, &'static str, &'static str)],
+    /// In-band test rate and count.
+    pub test: (f64, &'static str),
+    /// Generalization rate, accuracy and count.
+    pub generalization: (f64, f64, &'static str),
+}
+
+/// Table I of the paper.
+pub const PAPER_TABLE_I: PaperTable = PaperTable {
+    rows: &[
+        (0.0665, 0.8490, "2k", "1k (20k)"),
+        (0.0528, 0.9150, "0.8k", "0.2k (10k)"),
+        (0.0058, 0.9600, "0.6k", "0.2k (60k)"),
+    ],
+    test: (0.0004, "25k"),
+    generalization: (0.0, 1.0, "20k"),
+};
+
+/// Table II of the paper.
+pub const PAPER_TABLE_II: PaperTable = PaperTable {
+    rows: &[
+        (0.0811, 0.8280, "5k", "1k (36k)"),
+        (0.0109, 0.8400, "1.2k", "0.8k (90k)"),
+        (0.0021, 0.9250, "1k", "0.2k (270k)"),
+    ],
+    test: (0.0004, "100k"),
+    generalization: (0.0, 1.0, "100k"),
+};
+
+/// One closed-loop outcome row.
+#[derive(Clone, Debug, Serialize)]
+pub struct Outcome {
+    /// Scenario.
+    pub scenario: String,
+    /// Controller (`plain` or `learned`).
+    pub controller: String,
+    /// Case name.
+    pub case: String,
+    /// Sensor seed.
+    pub seed: u64,
+    /// Time of the first infeasible QP.
+    pub infeasible_at: Option<f64>,
+    /// Minimum clearance.
+    pub min_clearance: f64,
+    /// Arrival time.
+    pub arrival_time: Option<f64>,
+    /// Final distance to the destination.
+    pub final_distance: f64,
+}
+
+/// A training study (one table).
+#[derive(Clone, Debug, Serialize)]
+pub struct Study {
+    /// Scenario.
+    pub scenario: String,
+    /// Iteration rows.
+    pub table: Vec<IterationRow>,
+    /// Final evaluation.
+    pub evaluation: Evaluation,
+    /// Wall seconds of training.
+    pub train_seconds: f64,
+    /// Learning settings used.
+    pub settings: LearnSettings,
+}
+
+/// Everything `reproduce` measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Reproduction {
+    /// Table I study.
+    pub regular: Study,
+    /// Table II study.
+    pub irregular: Study,
+    /// Closed-loop outcomes.
+    pub outcomes: Vec<Outcome>,
+    /// Training seed.
+    pub seed: u64,
+    /// Quick mode.
+    pub quick: bool,
+    /// Wall seconds.
+    pub seconds: f64,
+}
+
+fn scaled(mut s: LearnSettings, quick: bool) -> LearnSettings {
+    if quick {
+        for c in &mut s.schedule {
+            c.rate_samples = (c.rate_samples / 10).max(100);
+        }
+        s.test_samples = (s.test_samples / 10).max(100);
+        s.generalization_samples = (s.generalization_samples / 10).max(100);
+    }
+    s
+}
+
+fn run_study(scenario: &Scenario, opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<(Study, Trained, crate::label::LabelSetting), ReportError> {
+    let (setting, learn) = training_setup(scenario)?;
+    let mut learn = scaled(learn, opts.quick);
+    if opts.quick && setting.horizon > 1 {
+        learn.max_iterations = learn.max_iterations.min(4);
+    }
+    progress(&format!("training {} (horizon {})", scenario.name, setting.horizon));
+    let t0 = std::time::Instant::now();
+    let generalization = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+    let trained = train(&setting, generalization, &learn, opts.seed, &|_, _, _| {})?;
+    let study = Study {
+        scenario: scenario.name.clone(),
+        table: trained.table.clone(),
+        evaluation: trained.evaluation.clone(),
+        train_seconds: t0.elapsed().as_secs_f64(),
+        settings: learn.clone(),
+    };
+    let model = model_file(scenario, &setting, &learn, &trained, opts.seed)?;
+    write_atomic(
+        &opts.out.join(format!("model_{}.json", scenario.name)),
+        serde_json::to_string_pretty(&model)?.as_bytes(),
+    )?;
+    Ok((study, trained, setting))
+}
+
+fn outcome(scenario: &Scenario, controller: &str, case: &str, seed: u64, t: &Trajectory) -> Outcome {
+    Outcome {
+        scenario: scenario.name.clone(),
+        controller: controller.to_owned(),
+        case: case.to_owned(),
+        seed,
+        infeasible_at: t.infeasible_at,
+        min_clearance: t.min_clearance,
+        arrival_time: t.arrival_time,
+        final_distance: t.final_distance,
+    }
+}
+
+/// Runs every case of `scenario` with and without `constraint`; returns the
+/// trajectories of the first sensor seed for figures.
+fn closed_loop(
+    scenario: &Scenario,
+    constraint: &[TypeConstraint],
+    opts: &ReproduceOptions,
+    outcomes: &mut Vec<Outcome>,
+) -> Result<(Vec<(String, Trajectory)>, Vec<(String, Trajectory)>), ReportError> {
+    let mut first_plain = Vec::new();
+    let mut first_learned = Vec::new();
+    for (k, &seed) in opts.sensor_seeds.iter().enumerate() {
+        for case in &scenario.cases {
+            let spec = RunSpec {
+                start: scenario.case_start(case),
+                destination: case.destination,
+                seed,
+                relax_bounds: false,
+            };
+            let plain = simulate(scenario, &[], &spec)?;
+            let learned = simulate(scenario, constraint, &spec)?;
+            outcomes.push(outcome(scenario, "plain", &case.name, seed, &plain));
+            outcomes.push(outcome(scenario, "learned", &case.name, seed, &learned));
+            if k == 0 {
+                first_plain.push((case.name.clone(), plain));
+                first_learned.push((case.name.clone(), learned));
+            }
+        }
+    }
+    Ok((first_plain, first_learned))
+}
+
+fn runs(v: &[(String, Trajectory)]) -> Vec<LabelledRun<'_>> {
+    v.iter()
+        .map(|(l, t)| LabelledRun {
+            label: l.clone(),
+            trajectory: t,
+        })
+        .collect()
+}
+
+/// A figure: file stem, caption, SVG.
+struct Figure {
+    stem: String,
+    caption: String,
+    svg: String,
+}
+
+/// Runs everything and writes the report into `opts.out`.
+pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Reproduction, ReportError> {
+    let t0 = std::time::Instant::now();
+    create_dir(&opts.out)?;
+    let regular = Scenario::load("robot-regular")?;
+    let irregular = Scenario::load("robot-irregular")?;
+    let mut figures = Vec::new();
+    let mut outcomes = Vec::new();
+
+    // Fig. 4: the plain QP to (40, 35), with and without the control box.
+    progress("Fig. 4: plain and relaxed runs");
+    let spec = RunSpec {
+        start: regular.start,
+        destination: regular.destination,
+        seed: opts.sensor_seeds.first().copied().unwrap_or(0),
+        relax_bounds: false,
+    };
+    let plain = simulate(&regular, &[], &spec)?;
+    let relaxed = simulate(&regular, &[], &RunSpec { relax_bounds: true, ..spec.clone() })?;
+    write_atomic(&opts.out.join("fig4_plain.csv"), trajectory_csv(&plain).as_bytes())?;
+    write_atomic(&opts.out.join("fig4_relaxed.csv"), trajectory_csv(&relaxed).as_bytes())?;
+    let both = vec![("plain".to_owned(), plain.clone()), ("relaxed bounds".to_owned(), relaxed.clone())];
+    figures.push(Figure {
+        stem: "fig4a_trajectories".into(),
+        caption: format!("Fig. 4a: plain CBF-CLF-QP to (40, 35): {}; with the control box dropped: {}", plain.summary(), relaxed.summary()),
+        svg: runs_map_svg(&regular, "Fig. 4a: plain QP and relaxed bounds", &runs(&both))?,
+    });
+    figures.push(Figure {
+        stem: "fig4b_controls_relaxed".into(),
+        caption: "Fig. 4b: controls of the run with the control box dropped (dashed: the bounds it would violate)".into(),
+        svg: controls_svg(&regular, "Fig. 4b", &runs(&both[1..]), true)?,
+    });
+
+    // Table I and Figs. 5-6.
+    let (reg_study, reg_trained, reg_setting) = run_study(&regular, opts, progress)?;
+    let scatter_iter = reg_trained.samples.len().min(3).saturating_sub(1);
+    figures.push(Figure {
+        stem: "fig5_training_regular".into(),
+        caption: format!("Fig. 5: robot-regular training samples of iteration {} (x-y plane)", scatter_iter + 1),
+        svg: training_scatter_svg(
+            &format!("Fig. 5: regular obstacle, iteration {}", scatter_iter + 1),
+            reg_setting.reference,
+            &reg_setting.disks,
+            regular.sensor.margin,
+            &reg_trained.samples[scatter_iter],
+        )?,
+    });
+    let reg_constraint = constraint_of(&regular, &reg_trained)?;
+    progress("Fig. 6: destinations a-h");
+    let (reg_plain, reg_learned) = closed_loop(&regular, &reg_constraint, opts, &mut outcomes)?;
+    figures.push(Figure {
+        stem: "fig6a_destinations_learned".into(),
+        caption: "Fig. 6a: destinations a-h with the learned feasibility constraint".into(),
+        svg: runs_map_svg(&regular, "Fig. 6a: learned constraint, destinations a-h", &runs(&reg_learned))?,
+    });
+    figures.push(Figure {
+        stem: "fig6bc_controls_learned".into(),
+        caption: "Fig. 6b-c: u1 and u2 of the eight runs with the learned constraint".into(),
+        svg: controls_svg(&regular, "Fig. 6b-c: controls with the learned constraint", &runs(&reg_learned), false)?,
+    });
+    figures.push(Figure {
+        stem: "fig6_destinations_plain".into(),
+        caption: "Destinations a-h with the plain CBF-CLF-QP (for comparison; runs stop at the first infeasible QP)".into(),
+        svg: runs_map_svg(&regular, "Plain CBF-CLF-QP, destinations a-h", &runs(&reg_plain))?,
+    });
+
+    // Table II and Fig. 7.
+    let (irr_study, irr_trained, irr_setting) = run_study(&irregular, opts, progress)?;
+    let scatter_iter = irr_trained.samples.len().min(3).saturating_sub(1);
+    figures.push(Figure {
+        stem: "fig5_training_irregular".into(),
+        caption: format!("Irregular twin of Fig. 5: iteration {} samples", scatter_iter + 1),
+        svg: training_scatter_svg(
+            &format!("Irregular obstacle, iteration {}", scatter_iter + 1),
+            irr_setting.reference,
+            &irr_setting.disks,
+            irregular.sensor.margin,
+            &irr_trained.samples[scatter_iter],
+        )?,
+    });
+    let irr_constraint = constraint_of(&irregular, &irr_trained)?;
+    progress("Fig. 7: irregular cases");
+    let (irr_plain, irr_learned) = closed_loop(&irregular, &irr_constraint, opts, &mut outcomes)?;
+    let mut fig7 = Vec::new();
+    for ((name, p), (_, l)) in irr_plain.iter().zip(&irr_learned) {
+        fig7.push((format!("case {name} plain"), p.clone()));
+        fig7.push((format!("case {name} learned"), l.clone()));
+    }
+    figures.push(Figure {
+        stem: "fig7_irregular_cases".into(),
+        caption: "Fig. 7: irregular obstacle, cases 1 and 2, plain and learned".into(),
+        svg: runs_map_svg(&irregular, "Fig. 7: irregular obstacle", &runs(&fig7))?,
+    });
+
+    let reproduction = Reproduction {
+        regular: reg_study,
+        irregular: irr_study,
+        outcomes,
+        seed: opts.seed,
+        quick: opts.quick,
+        seconds: t0.elapsed().as_secs_f64(),
+    };
+    progress("writing the report");
+    write_outputs(&opts.out, &reproduction, &figures)?;
+    Ok(reproduction)
+}
+
+fn constraint_of(scenario: &Scenario, trained: &Trained) -> Result<Vec<TypeConstraint>, ReportError> {
+    let type_index = scenario
+        .training
+        .as_ref()
+        .and_then(|t| scenario.type_index(&t.type_name))
+        .unwrap_or(0);
+    let surfaces = trained
+        .active
+        .iter()
+        .map(|&i| quadratic4(&trained.models[i]))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(vec![TypeConstraint { type_index, surfaces }])
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.4}")).unwrap_or_else(|| "-".into())
+}
+
+/// Table rows `(iteration, paper rate, ours rate, paper acc, ours acc, paper train, ours train, paper test, ours test)`.
+fn comparison_rows(study: &Study, paper: &PaperTable) -> Vec<[String; 9]> {
+    let n = study.table.len().max(paper.rows.len());
+    let mut rows = Vec::new();
+    for i in 0..n {
+        let p = paper.rows.get(i);
+        let o = study.table.get(i);
+        rows.push([
+            (i + 1).to_string(),
+            p.map(|p| format!("{:.4}", p.0)).unwrap_or_else(|| "-".into()),
+            o.map(|o| format!("{:.4}", o.infeasibility_rate)).unwrap_or_else(|| "-".into()),
+            p.map(|p| format!("{:.4}", p.1)).unwrap_or_else(|| "-".into()),
+            o.map(|o| fmt_opt(o.accuracy)).unwrap_or_else(|| "-".into()),
+            p.map(|p| p.2.to_owned()).unwrap_or_else(|| "-".into()),
+            o.map(|o| o.train.to_string()).unwrap_or_else(|| "-".into()),
+            p.map(|p| p.3.to_owned()).unwrap_or_else(|| "-".into()),
+            o.map(|o| format!("{} ({})", o.accuracy_samples, o.sampled)).unwrap_or_else(|| "-".into()),
+        ]);
+    }
+    let e = &study.evaluation;
+    rows.push([
+        "test (in band)".into(),
+        format!("{:.4}", paper.test.0),
+        format!("{:.4}", e.in_band_rate.value),
+        String::new(),
+        String::new(),
+        String::new(),
+        String::new(),
+        paper.test.1.into(),
+        format!("{} admissible", e.in_band_rate.of),
+    ]);
+    rows.push([
+        "generalization".into(),
+        format!("{:.4}", paper.generalization.0),
+        format!("{:.4}", e.generalization_rate.value),
+        format!("{:.4}", paper.generalization.1),
+        format!("{:.4} (H >= 0)", e.generalization_h_nonnegative.value),
+        String::new(),
+        String::new(),
+        paper.generalization.2.into(),
+        format!("{}", e.generalization_h_nonnegative.of),
+    ]);
+    rows
+}
+
+const TABLE_HEADER: [&str; 9] = [
+    "iter.",
+    "rate (paper)",
+    "rate (ours)",
+    "accuracy (paper)",
+    "accuracy (ours)",
+    "train (paper)",
+    "train (ours)",
+    "test (paper)",
+    "test (ours)",
+];
+
+fn html_escape(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+fn html_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let mut s = String::from("<table>\n<tr>");
+    for h in header {
+        let _ = write!(s, "<th>{}</th>", html_escape(h));
+    }
+    s.push_str("</tr>\n");
+    for r in rows {
+        s.push_str("<tr>");
+        for c in r {
+            let _ = write!(s, "<td>{}</td>", html_escape(c));
+        }
+        s.push_str("</tr>\n");
+    }
+    s.push_str("</table>\n");
+    s
+}
+
+fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let mut s = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(header.len()));
+    for r in rows {
+        let _ = writeln!(s, "| {} |", r.join(" | "));
+    }
+    s
+}
+
+fn csv_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let quote = |c: &str| {
+        if c.contains(',') || c.contains('"') {
+            format!("\"{}\"", c.replace('"', "\"\""))
+        } else {
+            c.to_owned()
+        }
+    };
+    let mut s = header.iter().map(|h| quote(h)).collect::<Vec<_>>().join(",");
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.iter().map(|c| quote(c)).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// Per controller and scenario: runs, infeasible, collisions, arrived.
+fn outcome_summary(outcomes: &[Outcome]) -> Vec<Vec<String>> {
+    let mut keys: Vec<(String, String)> = Vec::new();
+    for o in outcomes {
+        let k = (o.scenario.clone(), o.controller.clone());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    keys.iter()
+        .map(|(sc, ctl)| {
+            let sel: Vec<&Outcome> = outcomes.iter().filter(|o| &o.scenario == sc && &o.controller == ctl).collect();
+            let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
+            let collisions = sel.iter().filter(|o| o.min_clearance < 0.0).count();
+            let arrived = sel.iter().filter(|o| o.arrival_time.is_some()).count();
+            let success = sel
+                .iter()
+                .filter(|o| o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some())
+                .count();
+            vec![
+                sc.clone(),
+                ctl.clone(),
+                sel.len().to_string(),
+                infeasible.to_string(),
+                collisions.to_string(),
+                arrived.to_string(),
+                success.to_string(),
+            ]
+        })
+        .collect()
+}
+
+const SUMMARY_HEADER: [&str; 7] = ["scenario", "controller", "runs", "infeasible QP", "collisions", "arrived", "all three ok"];
+const OUTCOME_HEADER: [&str; 8] = ["scenario", "controller", "case", "sensor seed", "infeasible at [s]", "min clearance [m]", "arrival [s]", "final distance [m]"];
+
+fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
+    outcomes
+        .iter()
+        .map(|o| {
+            vec![
+                o.scenario.clone(),
+                o.controller.clone(),
+                o.case.clone(),
+                o.seed.to_string(),
+                o.infeasible_at.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into()),
+                format!("{:.3}", o.min_clearance),
+                o.arrival_time.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into()),
+                format!("{:.3}", o.final_distance),
+            ]
+        })
+        .collect()
+}
+
+fn coverage_line(study: &Study) -> String {
+    let e = &study.evaluation;
+    format!(
+        "{}: coverage {:.4} ({} of {} plain-feasible in-band states admitted); in-band rate {} of {}; generalization: {} infeasible of {}, H >= 0 on {} of {}; training {:.2} s",
+        study.scenario,
+        e.coverage.value,
+        e.coverage.count,
+        e.coverage.of,
+        e.in_band_rate.count,
+        e.in_band_rate.of,
+        e.generalization_rate.count,
+        e.generalization_rate.of,
+        e.generalization_h_nonnegative.count,
+        e.generalization_h_nonnegative.of,
+        study.train_seconds
+    )
+}
+
+fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
+    let t1: Vec<Vec<String>> = comparison_rows(&r.regular, &PAPER_TABLE_I).into_iter().map(Vec::from).collect();
+    let t2: Vec<Vec<String>> = comparison_rows(&r.irregular, &PAPER_TABLE_II).into_iter().map(Vec::from).collect();
+    let summary = outcome_summary(&r.outcomes);
+    let detail = outcome_rows(&r.outcomes);
+    write_atomic(&out.join("table1.csv"), csv_table(&TABLE_HEADER, &t1).as_bytes())?;
+    write_atomic(&out.join("table2.csv"), csv_table(&TABLE_HEADER, &t2).as_bytes())?;
+    write_atomic(&out.join("closed_loop.csv"), csv_table(&OUTCOME_HEADER, &detail).as_bytes())?;
+    write_atomic(&out.join("results.json"), serde_json::to_string_pretty(r)?.as_bytes())?;
+    for f in figures {
+        write_atomic(&out.join(format!("{}.svg", f.stem)), f.svg.as_bytes())?;
+    }
+    let mode = if r.quick { "quick (sample counts / 10)" } else { "full (the paper's sample counts)" };
+    let settings = format!(
+        "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults)",
+        r.seed,
+        r.outcomes.iter().map(|o| o.seed).fold(Vec::new(), |mut v, s| {
+            if !v.contains(&s) {
+                v.push(s);
+            }
+            v
+        }),
+        r.seconds
+    );
+    // Markdown.
+    let mut md = String::from("# feasible: reproduction of Xiao, Cassandras, Belta\n\n");
+    let _ = writeln!(md, "Settings: {settings}.\n");
+    let _ = writeln!(md, "## Table I (regular obstacle, horizon 1)\n\n{}", md_table(&TABLE_HEADER, &t1));
+    let _ = writeln!(md, "```\n{}```\n", format_table(&r.regular.table, &r.regular.evaluation));
+    let _ = writeln!(md, "## Table II (irregular obstacle, horizon 60)\n\n{}", md_table(&TABLE_HEADER, &t2));
+    let _ = writeln!(md, "```\n{}```\n", format_table(&r.irregular.table, &r.irregular.evaluation));
+    let _ = writeln!(md, "## Extra metrics\n\n- {}\n- {}\n", coverage_line(&r.regular), coverage_line(&r.irregular));
+    let _ = writeln!(md, "## Closed loop\n\n{}\n{}", md_table(&SUMMARY_HEADER, &summary), md_table(&OUTCOME_HEADER, &detail));
+    let _ = writeln!(md, "## Figures\n");
+    for f in figures {
+        let _ = writeln!(md, "- [{}]({}.svg): {}", f.stem, f.stem, f.caption);
+    }
+    write_atomic(&out.join("report.md"), md.as_bytes())?;
+    // HTML, self-contained.
+    let mut h = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>feasible: reproduction report</title>\n<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}td,th{border:1px solid #bbb;padding:0.25em 0.6em;text-align:right}th{background:#eee}figure{margin:2em 0}figcaption{font-size:0.9em;color:#444}svg{max-width:100%;height:auto}pre{background:#f6f6f6;padding:0.6em;overflow-x:auto}</style></head><body>\n",
+    );
+    h.push_str("<h1>Learning feasibility constraints for CBFs: reproduction</h1>\n");
+    let _ = writeln!(h, "<p>{}</p>", html_escape(&settings));
+    let _ = writeln!(h, "<h2 id=\"table1\">Table I: regular obstacle, horizon 1</h2>\n{}", html_table(&TABLE_HEADER, &t1));
+    let _ = writeln!(h, "<h2 id=\"table2\">Table II: irregular obstacle, horizon 60</h2>\n{}", html_table(&TABLE_HEADER, &t2));
+    let _ = writeln!(
+        h,
+        "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{}</li></ul>",
+        html_escape(&coverage_line(&r.regular)),
+        html_escape(&coverage_line(&r.irregular))
+    );
+    let _ = writeln!(
+        h,
+        "<h2 id=\"closed-loop\">Closed loop</h2>\n{}\n<details><summary>every run</summary>\n{}</details>",
+        html_table(&SUMMARY_HEADER, &summary),
+        html_table(&OUTCOME_HEADER, &detail)
+    );
+    h.push_str("<h2 id=\"figures\">Figures</h2>\n");
+    for f in figures {
+        let _ = writeln!(
+            h,
+            "<figure id=\"{}\">{}<figcaption>{}</figcaption></figure>",
+            f.stem,
+            strip_xml_declaration(&f.svg),
+            html_escape(&f.caption)
+        );
+    }
+    h.push_str("</body></html>\n");
+    write_atomic(&out.join("report.html"), h.as_bytes())?;
+    Ok(())
+}
+
+fn strip_xml_declaration(svg: &str) -> &str {
+    match svg.find("<svg") {
+        Some(i) => &svg[i..],
+        None => svg,
+    }
+}
