@@ -9,7 +9,8 @@ fn main() {
     let wneg: f64 = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(1.0);
     let seed: u64 = args.get(4).map(|s| s.parse().unwrap()).unwrap_or(1);
     let sc = Scenario::load(&name).unwrap();
-    let set = LabelSetting::from_scenario(&sc, None).unwrap();
+    let mut set = LabelSetting::from_scenario(&sc, None).unwrap();
+    if std::env::var("POLAR").is_ok() { set.features = feasible::controller::FeatureMap::Polar; }
     let mut ls = if name == "robot-regular" { LearnSettings::table_one() } else { LearnSettings::table_two() };
     ls.combine = if combine == "join" { Combine::Join } else { Combine::Replace };
     ls.svm.negative_weight = wneg;
@@ -22,7 +23,7 @@ fn main() {
     println!("{:?}", tr.evaluation);
     println!("time {:?}", t0.elapsed());
     let ti = sc.type_index(&sc.training.as_ref().unwrap().type_name).unwrap();
-    let cons = vec![TypeConstraint { type_index: ti, surfaces: tr.active.iter().map(|&i| quadratic4(&tr.models[i]).unwrap()).collect() }];
+    let cons = vec![TypeConstraint { features: set.features, type_index: ti, surfaces: tr.active.iter().map(|&i| quadratic4(&tr.models[i]).unwrap()).collect() }];
     let mut ok = 0; let mut total = 0;
     for seed in 0..3u64 {
         for case in &sc.cases {
@@ -33,7 +34,7 @@ fn main() {
             println!("seed {seed} case {}: plain [{}] learned [{}]", case.name, plain.summary(), t.summary());
             if let Some(last) = t.steps.last() {
                 let s = last.state;
-                let hs: Vec<f64> = t.steps.last().unwrap().active.iter().flat_map(|&i| cons[0].surfaces.iter().map(move |h| (i, h))).map(|(i, h)| h.value_gradient(&feasible::controller::static_features(&s, sc.obstacles[i].at)).0).collect();
+                let hs: Vec<f64> = t.steps.last().unwrap().active.iter().flat_map(|&i| cons[0].surfaces.iter().map(move |h| (i, h))).map(|(i, h)| h.value_gradient(&feasible::controller::static_features(&s, sc.obstacles[i].at) /* diag uses relative */).0).collect();
                 let mut ctl = feasible::controller::RobotController::new(sc.controller_settings(false), 8);
                 let disks: Vec<_> = last.active.iter().flat_map(|&i| sc.obstacle_disks(i)).collect();
                 ctl.build_hard_rows(&s, &disks, &[]).unwrap();

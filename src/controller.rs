@@ -106,26 +106,101 @@ impl Quadratic4 {
     }
 }
 
-/// Features of a robot state relative to a static obstacle's reference point.
+/// The features `z` a learned hypersurface is a function of (SPEC §7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FeatureMap {
+    /// The paper's `z = (x - xo, y - yo, wrap(θ), v)` (default).
+    #[default]
+    Relative,
+    /// `z = (d, cos φ, sin φ, v)`: distance to the reference point and the
+    /// heading `φ = θ - β` relative to the bearing `β` of the reference point.
+    /// Invariant under rotation about the reference, so only for types that are
+    /// (a single disk centred there).
+    Polar,
+}
+
+impl FeatureMap {
+    /// Feature names, in order.
+    pub fn names(&self) -> [&'static str; 4] {
+        match self {
+            Self::Relative => ["dx", "dy", "theta", "v"],
+            Self::Polar => ["d", "cos_phi", "sin_phi", "v"],
+        }
+    }
+
+    /// `z(s)` and the Jacobian `dz/ds` (rows: features; columns: `x, y, θ, v`).
+    pub fn features_jacobian(&self, s: &RobotState, reference: [f64; 2]) -> ([f64; 4], [[f64; 4]; 4]) {
+        let dx = s[0] - reference[0];
+        let dy = s[1] - reference[1];
+        match self {
+            Self::Relative => (
+                [dx, dy, wrap_angle(s[2]), s[3]],
+                [
+                    [1.0, 0.0, 0.0, 0.0],
+                    [0.0, 1.0, 0.0, 0.0],
+                    [0.0, 0.0, 1.0, 0.0],
+                    [0.0, 0.0, 0.0, 1.0],
+                ],
+            ),
+            Self::Polar => {
+                let d2 = dx * dx + dy * dy;
+                let d = d2.sqrt();
+                // β = atan2(-dy, -dx) points at the reference: dβ/dx = dy/d², dβ/dy = -dx/d².
+                let phi = s[2] - (-dy).atan2(-dx);
+                let (sp, cp) = phi.sin_cos();
+                let dphi = [-dy / d2, dx / d2, 1.0, 0.0];
+                (
+                    [d, cp, sp, s[3]],
+                    [
+                        [dx / d, dy / d, 0.0, 0.0],
+                        [-sp * dphi[0], -sp * dphi[1], -sp, 0.0],
+                        [cp * dphi[0], cp * dphi[1], cp, 0.0],
+                        [0.0, 0.0, 0.0, 1.0],
+                    ],
+                )
+            }
+        }
+    }
+
+    /// The map whose [`Self::names`] are `names`.
+    pub fn from_names(names: &[String]) -> Option<Self> {
+        [Self::Relative, Self::Polar]
+            .into_iter()
+            .find(|m| m.names().iter().zip(names).all(|(a, b)| a == b) && names.len() == 4)
+    }
+
+    /// `z(s)`.
+    pub fn features(&self, s: &RobotState, reference: [f64; 2]) -> [f64; 4] {
+        self.features_jacobian(s, reference).0
+    }
+}
+
+/// Features of a robot state relative to a static obstacle's reference point
+/// (the paper's [`FeatureMap::Relative`]).
 pub fn static_features(s: &RobotState, reference: [f64; 2]) -> [f64; 4] {
-    [
-        s[0] - reference[0],
-        s[1] - reference[1],
-        wrap_angle(s[2]),
-        s[3],
-    ]
+    FeatureMap::Relative.features(s, reference)
 }
 
 /// The feasibility row of `H` at `s` (SPEC §8) and the value `H(z)`.
 ///
-/// `dH/dz . z' + pH H >= 0` with `z' = (v cos θ, v sin θ, u1, u2)`.
-pub fn learned_row(h: &Quadratic4, s: &RobotState, reference: [f64; 2], p_h: f64) -> (Row, f64) {
-    let z = static_features(s, reference);
+/// `dH/dz . z' + pH H >= 0` with `z' = (dz/ds) (f(s) + g(s) u)`, where for the
+/// robot `f = (v cos θ, v sin θ, 0, 0)` and `g u = (0, 0, u1, u2)`; for the
+/// relative features this is `z' = (v cos θ, v sin θ, u1, u2)`.
+pub fn learned_row(h: &Quadratic4, map: FeatureMap, s: &RobotState, reference: [f64; 2], p_h: f64) -> (Row, f64) {
+    let (z, jac) = map.features_jacobian(s, reference);
     let (value, grad) = h.value_gradient(&z);
+    // dH/ds = grad^T J.
+    let mut dh_ds = [0.0; 4];
+    for (i, g) in grad.iter().enumerate() {
+        for j in 0..4 {
+            dh_ds[j] += g * jac[i][j];
+        }
+    }
     let (sin, cos) = s[2].sin_cos();
     let row = Row {
-        a: [grad[2], grad[3]],
-        c: grad[0] * s[3] * cos + grad[1] * s[3] * sin + p_h * value,
+        a: [dh_ds[2], dh_ds[3]],
+        c: dh_ds[0] * s[3] * cos + dh_ds[1] * s[3] * sin + p_h * value,
     };
     (row, value)
 }
@@ -214,6 +289,8 @@ pub struct ActiveDisk {
 pub struct ActiveLearned<'a> {
     /// The hypersurface.
     pub h: &'a Quadratic4,
+    /// Its features.
+    pub features: FeatureMap,
     /// The obstacle reference point (the origin of its features).
     pub reference: [f64; 2],
 }
@@ -286,7 +363,7 @@ impl RobotController {
         }
         self.soft.resize(self.hard.len(), false);
         for l in learned {
-            let (row, value) = learned_row(l.h, s, l.reference, g.p_h);
+            let (row, value) = learned_row(l.h, l.features, s, l.reference, g.p_h);
             if !(row.c.is_finite() && row.a[0].is_finite() && row.a[1].is_finite() && value.is_finite()) {
                 return Err(ControlError::LearnedNotFinite(*s));
             }

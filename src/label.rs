@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use crate::barrier::circle_row;
 use crate::controller::{
     ActiveDisk, ActiveLearned, ControlError, ControllerSettings, QpOutcome, Quadratic4,
-    RobotController, static_features,
+    RobotController, FeatureMap,
 };
 use crate::scenario::{Scenario, ScenarioError, TrainingSpec, type_disks_at};
 use crate::system::{RobotState, unicycle_exact_step};
@@ -64,6 +64,8 @@ pub struct LabelSetting {
     pub horizon: usize,
     /// Learned hypersurfaces in the QP (and in admissibility).
     pub surfaces: Vec<Quadratic4>,
+    /// Features of the learned hypersurfaces.
+    pub features: FeatureMap,
     /// Sampling band (distance to the nearest centre).
     pub band: [f64; 2],
     /// Heading range.
@@ -98,6 +100,7 @@ impl LabelSetting {
             dt: scenario.dt,
             horizon: horizon.unwrap_or(t.horizon),
             surfaces: Vec::new(),
+            features: t.features.unwrap_or_default(),
             band: t.band,
             theta: t.theta,
             speed: t.speed,
@@ -123,8 +126,23 @@ impl LabelSetting {
                 return Ok(false);
             }
         }
-        let z = static_features(s, self.reference);
-        Ok(self.surfaces.iter().all(|h| h.value_gradient(&z).0 >= 0.0))
+        Ok(self.inside_surfaces(s))
+    }
+
+    /// Features of world state `s` for the hypersurfaces.
+    pub fn features_of(&self, s: &RobotState) -> [f64; 4] {
+        self.features.features(s, self.reference)
+    }
+
+    /// Features of relative sample `z`.
+    pub fn sample_features(&self, z: &[f64; 4]) -> [f64; 4] {
+        self.features_of(&self.world_state(z))
+    }
+
+    /// `H(z) >= 0` for every surface.
+    pub fn inside_surfaces(&self, s: &RobotState) -> bool {
+        let z = self.features_of(s);
+        self.surfaces.iter().all(|h| h.value_gradient(&z).0 >= 0.0)
     }
 
     /// A controller sized for this setting.
@@ -143,6 +161,7 @@ impl LabelSetting {
             .iter()
             .map(|h| ActiveLearned {
                 h,
+                features: self.features,
                 reference: self.reference,
             })
             .collect();

@@ -331,8 +331,7 @@ fn boundary_samples(setting: &LabelSetting, n: usize, width: f64, seed: u64) -> 
             break;
         }
         let z = setting.sample(&mut rng, setting.band);
-        let s = setting.world_state(&z);
-        let f = crate::controller::static_features(&s, setting.reference);
+        let f = setting.sample_features(&z);
         let near = setting.surfaces.iter().all(|h| {
             let v = h.value_gradient(&f).0;
             (0.0..width).contains(&v)
@@ -430,12 +429,12 @@ pub fn train(
             }
         }
         let (tr, te) = balanced_split(&pool, counts.train, counts.accuracy);
-        let x: Vec<f64> = tr.iter().flat_map(|(z, _)| z.iter().copied()).collect();
+        let x: Vec<f64> = tr.iter().flat_map(|(z, _)| setting.sample_features(z)).collect();
         let y: Vec<f64> = tr.iter().map(|(_, l)| f64::from(*l)).collect();
         let model = fit(&x, 4, &y, &settings.svm)?;
         let correct = te
             .iter()
-            .filter(|(z, l)| (model.decision(z) >= 0.0) == (*l == 1))
+            .filter(|(z, l)| (model.decision(&setting.sample_features(z)) >= 0.0) == (*l == 1))
             .count();
         row.accuracy = Some(Measured::new(correct, te.len()).value);
         row.train = tr.len();
@@ -505,9 +504,7 @@ pub fn evaluate(
     for (z, l) in test.iter().zip(&test_plain) {
         if *l == Label::Feasible {
             feasible_plain += 1;
-            let s = setting.world_state(z);
-            let zf = crate::controller::static_features(&s, setting.reference);
-            if setting.surfaces.iter().all(|h| h.value_gradient(&zf).0 >= 0.0) {
+            if setting.inside_surfaces(&setting.world_state(z)) {
                 covered += 1;
             }
         }

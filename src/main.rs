@@ -10,6 +10,7 @@ use clap::{Parser, Subcommand};
 use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
 use feasible::learn::{evaluate, format_evaluation, format_table, train};
 use feasible::model::{ModelFile, model_file, training_setup};
+use feasible::controller::FeatureMap;
 use feasible::sim::TypeConstraint;
 use indicatif::{ProgressBar, ProgressStyle};
 use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
@@ -86,6 +87,18 @@ struct TrainArgs {
     /// Also write the training scatter of every iteration (paper Fig. 5) into this folder.
     #[arg(long)]
     figures: Option<PathBuf>,
+    /// Features of the hypersurface: `relative` (the paper's dx,dy,theta,v) or `polar`
+    /// (d, cos phi, sin phi, v: rotation-invariant, for single-disk types). Default: the scenario's.
+    #[arg(long, value_parser = parse_features)]
+    features: Option<FeatureMap>,
+}
+
+fn parse_features(s: &str) -> Result<FeatureMap, String> {
+    match s {
+        "relative" => Ok(FeatureMap::Relative),
+        "polar" => Ok(FeatureMap::Polar),
+        other => Err(format!("unknown features `{other}`: expected `relative` or `polar`")),
+    }
 }
 
 #[derive(clap::Args)]
@@ -286,7 +299,13 @@ fn run_train(args: TrainArgs) -> Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     let pool = thread_pool(args.threads)?;
     let trained = pool.install(|| -> Result<_> {
-        let (setting, learn) = training_setup(&scenario)?;
+        let (mut setting, learn) = training_setup(&scenario)?;
+        if let Some(f) = args.features {
+            if f == FeatureMap::Polar && setting.disks.len() != 1 {
+                bail!("--features polar needs a single-disk type (rotation-invariant); `{}` has {} disks", scenario.name, setting.disks.len());
+            }
+            setting.features = f;
+        }
         let bar = progress_bar(learn.max_iterations as u64 + 1, "train");
         let tick = |phase: &str, done: usize, _total: usize| {
             bar.set_position(done as u64);
@@ -364,9 +383,17 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     bar.finish_and_clear();
     println!("Table I (robot-regular):");
     print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
+    println!("Table I with polar features (ours):");
+    print!("{}", format_table(&r.regular_polar.table, &r.regular_polar.evaluation));
     println!("Table II (robot-irregular):");
     print!("{}", format_table(&r.irregular.table, &r.irregular.evaluation));
-    for (scenario, controller) in [("robot-regular", "plain"), ("robot-regular", "learned"), ("robot-irregular", "plain"), ("robot-irregular", "learned")] {
+    for (scenario, controller) in [
+        ("robot-regular", "plain"),
+        ("robot-regular", "learned"),
+        ("robot-regular", "learned (polar)"),
+        ("robot-irregular", "plain"),
+        ("robot-irregular", "learned"),
+    ] {
         let sel: Vec<_> = r.outcomes.iter().filter(|o| o.scenario == scenario && o.controller == controller).collect();
         let ok = sel.iter().filter(|o| o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()).count();
         let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::controller::Quadratic4;
+use crate::controller::{FeatureMap, Quadratic4};
 use crate::label::LabelSetting;
 use crate::learn::{Evaluation, IterationRow, LearnSettings, Trained, quadratic4};
 use crate::scenario::{ObstacleType, Scenario};
@@ -18,9 +18,6 @@ use crate::sim::TypeConstraint;
 
 /// Format tag of the current schema.
 pub const FORMAT: &str = "feasible-model/1";
-
-/// Feature names of static obstacle types, in order.
-pub const STATIC_FEATURES: [&str; 4] = ["dx", "dy", "theta", "v"];
 
 /// The kernel `k(y, z) = (k1 + k2 y.z)^2`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -143,10 +140,15 @@ impl ModelFile {
         if self.format != FORMAT {
             return Err(bad("format", format!("`{}`, expected `{FORMAT}`", self.format)));
         }
-        if self.features != STATIC_FEATURES {
+        if FeatureMap::from_names(&self.features).is_none() {
             return Err(bad(
                 "features",
-                format!("{:?}, expected {:?}", self.features, STATIC_FEATURES),
+                format!(
+                    "{:?}, expected {:?} or {:?}",
+                    self.features,
+                    FeatureMap::Relative.names(),
+                    FeatureMap::Polar.names()
+                ),
             ));
         }
         if self.kernel.kind != "poly2" {
@@ -177,6 +179,11 @@ impl ModelFile {
         Ok(())
     }
 
+    /// The features of the surfaces (validated at load).
+    pub fn feature_map(&self) -> FeatureMap {
+        FeatureMap::from_names(&self.features).unwrap_or_default()
+    }
+
     /// The constraint for `scenario`: matched by type geometry (same disks).
     pub fn constraint_for(&self, scenario: &Scenario) -> Result<TypeConstraint, ModelError> {
         let index = scenario
@@ -194,6 +201,7 @@ impl ModelFile {
                 ),
             })?;
         Ok(TypeConstraint {
+            features: self.feature_map(),
             type_index: index,
             surfaces: self.surfaces.iter().map(|s| s.quadratic.clone()).collect(),
         })
@@ -252,7 +260,7 @@ pub fn model_file(
         scenario: scenario.name.clone(),
         obstacle_type,
         reference: setting.reference,
-        features: STATIC_FEATURES.iter().map(|s| (*s).to_owned()).collect(),
+        features: setting.features.names().iter().map(|s| (*s).to_owned()).collect(),
         kernel: KernelSpec {
             kind: "poly2".into(),
             k1: learn.svm.k1,

@@ -15,6 +15,7 @@ use thiserror::Error;
 
 use crate::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
 use crate::io::{IoError, create_dir, write_atomic};
+use crate::controller::FeatureMap;
 use crate::learn::{Evaluation, IterationRow, LearnError, LearnSettings, Trained, format_table, quadratic4, train};
 use crate::model::{ModelError, model_file, training_setup};
 use crate::plot::PlotError;
@@ -118,6 +119,8 @@ pub struct Outcome {
 pub struct Study {
     /// Scenario.
     pub scenario: String,
+    /// Features of the hypersurfaces.
+    pub features: FeatureMap,
     /// Iteration rows.
     pub table: Vec<IterationRow>,
     /// Final evaluation.
@@ -133,6 +136,8 @@ pub struct Study {
 pub struct Reproduction {
     /// Table I study.
     pub regular: Study,
+    /// Table I study with polar features (ours).
+    pub regular_polar: Study,
     /// Table II study.
     pub irregular: Study,
     /// Closed-loop outcomes.
@@ -156,8 +161,16 @@ fn scaled(mut s: LearnSettings, quick: bool) -> LearnSettings {
     s
 }
 
-fn run_study(scenario: &Scenario, opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<(Study, Trained, crate::label::LabelSetting), ReportError> {
-    let (setting, learn) = training_setup(scenario)?;
+fn run_study(
+    scenario: &Scenario,
+    features: Option<FeatureMap>,
+    opts: &ReproduceOptions,
+    progress: &dyn Fn(&str),
+) -> Result<(Study, Trained, crate::label::LabelSetting), ReportError> {
+    let (mut setting, learn) = training_setup(scenario)?;
+    if let Some(f) = features {
+        setting.features = f;
+    }
     let mut learn = scaled(learn, opts.quick);
     if opts.quick && setting.horizon > 1 {
         learn.max_iterations = learn.max_iterations.min(4);
@@ -168,14 +181,16 @@ fn run_study(scenario: &Scenario, opts: &ReproduceOptions, progress: &dyn Fn(&st
     let trained = train(&setting, generalization, &learn, opts.seed, &|_, _, _| {})?;
     let study = Study {
         scenario: scenario.name.clone(),
+        features: setting.features,
         table: trained.table.clone(),
         evaluation: trained.evaluation.clone(),
         train_seconds: t0.elapsed().as_secs_f64(),
         settings: learn.clone(),
     };
     let model = model_file(scenario, &setting, &learn, &trained, opts.seed)?;
+    let suffix = if setting.features == FeatureMap::Relative { "" } else { "_polar" };
     write_atomic(
-        &opts.out.join(format!("model_{}.json", scenario.name)),
+        &opts.out.join(format!("model_{}{suffix}.json", scenario.name)),
         serde_json::to_string_pretty(&model)?.as_bytes(),
     )?;
     Ok((study, trained, setting))
@@ -194,16 +209,15 @@ fn outcome(scenario: &Scenario, controller: &str, case: &str, seed: u64, t: &Tra
     }
 }
 
-/// Runs every case of `scenario` with and without `constraint`; returns the
-/// trajectories of the first sensor seed for figures.
+/// Runs every case of `scenario` under each `(controller name, constraints)`
+/// variant and sensor seed; returns the first seed's trajectories per variant.
 fn closed_loop(
     scenario: &Scenario,
-    constraint: &[TypeConstraint],
+    variants: &[(&str, &[TypeConstraint])],
     opts: &ReproduceOptions,
     outcomes: &mut Vec<Outcome>,
-) -> Result<(Vec<(String, Trajectory)>, Vec<(String, Trajectory)>), ReportError> {
-    let mut first_plain = Vec::new();
-    let mut first_learned = Vec::new();
+) -> Result<Vec<Vec<(String, Trajectory)>>, ReportError> {
+    let mut first = vec![Vec::new(); variants.len()];
     for (k, &seed) in opts.sensor_seeds.iter().enumerate() {
         for case in &scenario.cases {
             let spec = RunSpec {
@@ -212,17 +226,16 @@ fn closed_loop(
                 seed,
                 relax_bounds: false,
             };
-            let plain = simulate(scenario, &[], &spec)?;
-            let learned = simulate(scenario, constraint, &spec)?;
-            outcomes.push(outcome(scenario, "plain", &case.name, seed, &plain));
-            outcomes.push(outcome(scenario, "learned", &case.name, seed, &learned));
-            if k == 0 {
-                first_plain.push((case.name.clone(), plain));
-                first_learned.push((case.name.clone(), learned));
+            for (v, (name, constraints)) in variants.iter().enumerate() {
+                let t = simulate(scenario, constraints, &spec)?;
+                outcomes.push(outcome(scenario, name, &case.name, seed, &t));
+                if k == 0 {
+                    first[v].push((case.name.clone(), t));
+                }
             }
         }
     }
-    Ok((first_plain, first_learned))
+    Ok(first)
 }
 
 fn runs(v: &[(String, Trajectory)]) -> Vec<LabelledRun<'_>> {
@@ -274,41 +287,54 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
         svg: controls_svg(&regular, "Fig. 4b", &runs(&both[1..]), true)?,
     });
 
-    // Table I and Figs. 5-6.
-    let (reg_study, reg_trained, reg_setting) = run_study(&regular, opts, progress)?;
-    let scatter_iter = reg_trained.samples.len().min(3).saturating_sub(1);
-    figures.push(Figure {
-        stem: "fig5_training_regular".into(),
-        caption: format!("Fig. 5: robot-regular training samples of iteration {} (x-y plane)", scatter_iter + 1),
-        svg: training_scatter_svg(
-            &format!("Fig. 5: regular obstacle, iteration {}", scatter_iter + 1),
-            reg_setting.reference,
-            &reg_setting.disks,
-            regular.sensor.margin,
-            &reg_trained.samples[scatter_iter],
-        )?,
-    });
-    let reg_constraint = constraint_of(&regular, &reg_trained)?;
+    // Table I and Figs. 5-6, with the paper's features and with the polar ones.
+    let (reg_study, reg_trained, reg_setting) = run_study(&regular, None, opts, progress)?;
+    let (polar_study, polar_trained, polar_setting) = run_study(&regular, Some(FeatureMap::Polar), opts, progress)?;
+    for (trained, setting, stem, what) in [
+        (&reg_trained, &reg_setting, "fig5_training_regular", "paper features"),
+        (&polar_trained, &polar_setting, "fig5_training_regular_polar", "polar features"),
+    ] {
+        let it = trained.samples.len().min(3).saturating_sub(1);
+        figures.push(Figure {
+            stem: stem.into(),
+            caption: format!("Fig. 5 ({what}): robot-regular training samples of iteration {} in the x-y plane", it + 1),
+            svg: training_scatter_svg(
+                &format!("Fig. 5: regular obstacle, {what}, iteration {}", it + 1),
+                setting.reference,
+                &setting.disks,
+                regular.sensor.margin,
+                &trained.samples[it],
+            )?,
+        });
+    }
+    let reg_constraint = constraint_of(&regular, &reg_trained, reg_setting.features)?;
+    let polar_constraint = constraint_of(&regular, &polar_trained, polar_setting.features)?;
     progress("Fig. 6: destinations a-h");
-    let (reg_plain, reg_learned) = closed_loop(&regular, &reg_constraint, opts, &mut outcomes)?;
-    figures.push(Figure {
-        stem: "fig6a_destinations_learned".into(),
-        caption: "Fig. 6a: destinations a-h with the learned feasibility constraint".into(),
-        svg: runs_map_svg(&regular, "Fig. 6a: learned constraint, destinations a-h", &runs(&reg_learned))?,
-    });
-    figures.push(Figure {
-        stem: "fig6bc_controls_learned".into(),
-        caption: "Fig. 6b-c: u1 and u2 of the eight runs with the learned constraint".into(),
-        svg: controls_svg(&regular, "Fig. 6b-c: controls with the learned constraint", &runs(&reg_learned), false)?,
-    });
-    figures.push(Figure {
-        stem: "fig6_destinations_plain".into(),
-        caption: "Destinations a-h with the plain CBF-CLF-QP (for comparison; runs stop at the first infeasible QP)".into(),
-        svg: runs_map_svg(&regular, "Plain CBF-CLF-QP, destinations a-h", &runs(&reg_plain))?,
-    });
+    let first = closed_loop(
+        &regular,
+        &[("plain", &[]), ("learned", &reg_constraint), ("learned (polar)", &polar_constraint)],
+        opts,
+        &mut outcomes,
+    )?;
+    for (runs_of, stem, title) in [
+        (&first[0], "fig6_destinations_plain", "plain CBF-CLF-QP (runs stop at the first infeasible QP)"),
+        (&first[1], "fig6a_destinations_learned", "learned constraint, paper features"),
+        (&first[2], "fig6a_destinations_learned_polar", "learned constraint, polar features"),
+    ] {
+        figures.push(Figure {
+            stem: stem.into(),
+            caption: format!("Fig. 6a: destinations a-h, {title}"),
+            svg: runs_map_svg(&regular, &format!("Destinations a-h: {title}"), &runs(runs_of))?,
+        });
+        figures.push(Figure {
+            stem: format!("{stem}_controls"),
+            caption: format!("Fig. 6b-c: u1 and u2 of the eight runs, {title}"),
+            svg: controls_svg(&regular, &format!("Controls: {title}"), &runs(runs_of), false)?,
+        });
+    }
 
     // Table II and Fig. 7.
-    let (irr_study, irr_trained, irr_setting) = run_study(&irregular, opts, progress)?;
+    let (irr_study, irr_trained, irr_setting) = run_study(&irregular, None, opts, progress)?;
     let scatter_iter = irr_trained.samples.len().min(3).saturating_sub(1);
     figures.push(Figure {
         stem: "fig5_training_irregular".into(),
@@ -321,11 +347,11 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
             &irr_trained.samples[scatter_iter],
         )?,
     });
-    let irr_constraint = constraint_of(&irregular, &irr_trained)?;
+    let irr_constraint = constraint_of(&irregular, &irr_trained, irr_setting.features)?;
     progress("Fig. 7: irregular cases");
-    let (irr_plain, irr_learned) = closed_loop(&irregular, &irr_constraint, opts, &mut outcomes)?;
+    let first = closed_loop(&irregular, &[("plain", &[]), ("learned", &irr_constraint)], opts, &mut outcomes)?;
     let mut fig7 = Vec::new();
-    for ((name, p), (_, l)) in irr_plain.iter().zip(&irr_learned) {
+    for ((name, p), (_, l)) in first[0].iter().zip(&first[1]) {
         fig7.push((format!("case {name} plain"), p.clone()));
         fig7.push((format!("case {name} learned"), l.clone()));
     }
@@ -337,6 +363,7 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
 
     let reproduction = Reproduction {
         regular: reg_study,
+        regular_polar: polar_study,
         irregular: irr_study,
         outcomes,
         seed: opts.seed,
@@ -348,7 +375,7 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
     Ok(reproduction)
 }
 
-fn constraint_of(scenario: &Scenario, trained: &Trained) -> Result<Vec<TypeConstraint>, ReportError> {
+fn constraint_of(scenario: &Scenario, trained: &Trained, features: crate::controller::FeatureMap) -> Result<Vec<TypeConstraint>, ReportError> {
     let type_index = scenario
         .training
         .as_ref()
@@ -359,7 +386,11 @@ fn constraint_of(scenario: &Scenario, trained: &Trained) -> Result<Vec<TypeConst
         .iter()
         .map(|&i| quadratic4(&trained.models[i]))
         .collect::<Result<Vec<_>, _>>()?;
-    Ok(vec![TypeConstraint { type_index, surfaces }])
+    Ok(vec![TypeConstraint {
+        type_index,
+        surfaces,
+        features,
+    }])
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
@@ -542,10 +573,12 @@ fn coverage_line(study: &Study) -> String {
 
 fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
     let t1: Vec<Vec<String>> = comparison_rows(&r.regular, &PAPER_TABLE_I).into_iter().map(Vec::from).collect();
+    let t1p: Vec<Vec<String>> = comparison_rows(&r.regular_polar, &PAPER_TABLE_I).into_iter().map(Vec::from).collect();
     let t2: Vec<Vec<String>> = comparison_rows(&r.irregular, &PAPER_TABLE_II).into_iter().map(Vec::from).collect();
     let summary = outcome_summary(&r.outcomes);
     let detail = outcome_rows(&r.outcomes);
     write_atomic(&out.join("table1.csv"), csv_table(&TABLE_HEADER, &t1).as_bytes())?;
+    write_atomic(&out.join("table1_polar.csv"), csv_table(&TABLE_HEADER, &t1p).as_bytes())?;
     write_atomic(&out.join("table2.csv"), csv_table(&TABLE_HEADER, &t2).as_bytes())?;
     write_atomic(&out.join("closed_loop.csv"), csv_table(&OUTCOME_HEADER, &detail).as_bytes())?;
     write_atomic(&out.join("results.json"), serde_json::to_string_pretty(r)?.as_bytes())?;
@@ -569,9 +602,17 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     let _ = writeln!(md, "Settings: {settings}.\n");
     let _ = writeln!(md, "## Table I (regular obstacle, horizon 1)\n\n{}", md_table(&TABLE_HEADER, &t1));
     let _ = writeln!(md, "```\n{}```\n", format_table(&r.regular.table, &r.regular.evaluation));
+    let _ = writeln!(md, "## Table I with polar features (ours: d, cos phi, sin phi, v)\n\n{}", md_table(&TABLE_HEADER, &t1p));
+    let _ = writeln!(md, "```\n{}```\n", format_table(&r.regular_polar.table, &r.regular_polar.evaluation));
     let _ = writeln!(md, "## Table II (irregular obstacle, horizon 60)\n\n{}", md_table(&TABLE_HEADER, &t2));
     let _ = writeln!(md, "```\n{}```\n", format_table(&r.irregular.table, &r.irregular.evaluation));
-    let _ = writeln!(md, "## Extra metrics\n\n- {}\n- {}\n", coverage_line(&r.regular), coverage_line(&r.irregular));
+    let _ = writeln!(
+        md,
+        "## Extra metrics\n\n- {}\n- {} (polar)\n- {}\n",
+        coverage_line(&r.regular),
+        coverage_line(&r.regular_polar),
+        coverage_line(&r.irregular)
+    );
     let _ = writeln!(md, "## Closed loop\n\n{}\n{}", md_table(&SUMMARY_HEADER, &summary), md_table(&OUTCOME_HEADER, &detail));
     let _ = writeln!(md, "## Figures\n");
     for f in figures {
@@ -585,11 +626,17 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     h.push_str("<h1>Learning feasibility constraints for CBFs: reproduction</h1>\n");
     let _ = writeln!(h, "<p>{}</p>", html_escape(&settings));
     let _ = writeln!(h, "<h2 id=\"table1\">Table I: regular obstacle, horizon 1</h2>\n{}", html_table(&TABLE_HEADER, &t1));
+    let _ = writeln!(
+        h,
+        "<h2 id=\"table1-polar\">Table I with polar features (ours: d, cos φ, sin φ, v)</h2>\n{}",
+        html_table(&TABLE_HEADER, &t1p)
+    );
     let _ = writeln!(h, "<h2 id=\"table2\">Table II: irregular obstacle, horizon 60</h2>\n{}", html_table(&TABLE_HEADER, &t2));
     let _ = writeln!(
         h,
-        "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{}</li></ul>",
+        "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{} (polar)</li><li>{}</li></ul>",
         html_escape(&coverage_line(&r.regular)),
+        html_escape(&coverage_line(&r.regular_polar)),
         html_escape(&coverage_line(&r.irregular))
     );
     let _ = writeln!(

@@ -151,6 +151,8 @@ pub struct TrainingSpec {
     pub speed: [f64; 2],
     /// Destination the CLFs drive to while labelling; the scenario's when absent.
     pub destination: Option<[f64; 2]>,
+    /// Features of the learned hypersurface (default: `relative`, the paper's).
+    pub features: Option<crate::controller::FeatureMap>,
     /// Feedback-loop settings; when absent, the paper's Table I counts at
     /// horizon 1 and Table II counts otherwise.
     pub learning: Option<crate::learn::LearnSettings>,

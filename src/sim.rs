@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
 use crate::controller::{
-    ActiveDisk, ActiveLearned, ControlError, QpOutcome, Quadratic4, RobotController,
+    ActiveDisk, ActiveLearned, ControlError, FeatureMap, QpOutcome, Quadratic4, RobotController,
 };
 use crate::scenario::Scenario;
 use crate::sensor::{disk_in_sector, draw_range};
@@ -23,6 +23,8 @@ pub struct TypeConstraint {
     pub type_index: usize,
     /// The hypersurfaces whose rows enter the QP for every active obstacle of the type.
     pub surfaces: Vec<Quadratic4>,
+    /// Their features.
+    pub features: FeatureMap,
 }
 
 /// What to simulate.
@@ -193,6 +195,7 @@ pub fn simulate(
                     for h in &c.surfaces {
                         learned.push(ActiveLearned {
                             h,
+                            features: c.features,
                             reference: scenario.obstacles[i].at,
                         });
                     }
