@@ -6,7 +6,9 @@
 use std::time::Instant;
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
 use serde::Serialize;
 
 use crate::controller::{QpOutcome, RobotController};
@@ -103,12 +105,18 @@ fn clarabel_solve(diag: &[f64], a: &[f64], b: &[f64]) -> Option<Vec<f64>> {
     let n = diag.len();
     let m = b.len();
     let p = CscMatrix::new(n, n, (0..=n).collect(), (0..n).collect(), diag.to_vec());
-    let rows: Vec<Vec<f64>> = (0..m).map(|i| a[i * n..(i + 1) * n].iter().map(|v| -v).collect()).collect();
+    let rows: Vec<Vec<f64>> = (0..m)
+        .map(|i| a[i * n..(i + 1) * n].iter().map(|v| -v).collect())
+        .collect();
     let a_csc = CscMatrix::from(&rows);
     let rhs: Vec<f64> = b.iter().map(|v| -v).collect();
     let q = vec![0.0; n];
-    let settings = DefaultSettingsBuilder::default().verbose(false).build().ok()?;
-    let mut solver = DefaultSolver::new(&p, &q, &a_csc, &rhs, &[NonnegativeConeT(m)], settings).ok()?;
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .ok()?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a_csc, &rhs, &[NonnegativeConeT(m)], settings).ok()?;
     solver.solve();
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => Some(solver.solution.x.clone()),
@@ -117,7 +125,11 @@ fn clarabel_solve(diag: &[f64], a: &[f64], b: &[f64]) -> Option<Vec<f64>> {
 }
 
 /// Runs every measurement; `quick` shrinks the counts, `skip_irregular` skips its training.
-pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result<BenchReport, crate::learn::LearnError> {
+pub fn run(
+    quick: bool,
+    skip_irregular: bool,
+    progress: &dyn Fn(&str),
+) -> Result<BenchReport, crate::learn::LearnError> {
     let scenario_err = |e: ScenarioError| crate::learn::LearnError::Settings {
         field: "scenario".into(),
         value: e.to_string(),
@@ -158,7 +170,11 @@ pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result
         for (d, a, b) in &problems {
             let q = [0.0; 8];
             let pr = crate::qp::QpProblem::diagonal(d, &q[..d.len()], a, b);
-            std::hint::black_box(solver.solve(&pr).map_err(crate::controller::ControlError::from)?);
+            std::hint::black_box(
+                solver
+                    .solve(&pr)
+                    .map_err(crate::controller::ControlError::from)?,
+            );
         }
         solve_only.push(t0.elapsed().as_nanos() as f64 / problems.len() as f64);
     }
@@ -186,7 +202,10 @@ pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result
 
     progress("labelling throughput");
     let threads = rayon::current_num_threads();
-    let label_rate = |setting: &LabelSetting, n: usize, threads: usize| -> Result<f64, crate::learn::LearnError> {
+    let label_rate = |setting: &LabelSetting,
+                      n: usize,
+                      threads: usize|
+     -> Result<f64, crate::learn::LearnError> {
         let states = setting.sample_many(n, setting.band, 5);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -205,11 +224,21 @@ pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result
     let n60 = if quick { 1_000 } else { 10_000 };
     let mut irr60 = irr_setting.clone();
     irr60.horizon = 60;
-    let labels_per_s_h1 = [label_rate(&reg_setting, n1, 1)?, label_rate(&reg_setting, n1, threads)?];
-    let labels_per_s_h60 = [label_rate(&irr60, n60, 1)?, label_rate(&irr60, n60, threads)?];
+    let labels_per_s_h1 = [
+        label_rate(&reg_setting, n1, 1)?,
+        label_rate(&reg_setting, n1, threads)?,
+    ];
+    let labels_per_s_h60 = [
+        label_rate(&irr60, n60, 1)?,
+        label_rate(&irr60, n60, threads)?,
+    ];
 
     progress("SVM fit");
-    let sizes: &[usize] = if quick { &[2_000, 20_000] } else { &[2_000, 20_000, 100_000] };
+    let sizes: &[usize] = if quick {
+        &[2_000, 20_000]
+    } else {
+        &[2_000, 20_000, 100_000]
+    };
     let largest = *sizes.last().unwrap_or(&2_000);
     // A class-balanced pool of labelled band states (horizon 1).
     let mut pos = Vec::new();
@@ -244,15 +273,32 @@ pub fn run(quick: bool, skip_irregular: bool, progress: &dyn Fn(&str)) -> Result
 
     progress("train robot-regular");
     let t0 = Instant::now();
-    let generalization = |s: &Scenario| s.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
-    train(&reg_setting, generalization(&regular), &reg_learn, 1, &|_, _, _| {})?;
+    let generalization = |s: &Scenario| {
+        s.training
+            .as_ref()
+            .map(|t| t.generalization_band)
+            .unwrap_or([13.0, 32.0])
+    };
+    train(
+        &reg_setting,
+        generalization(&regular),
+        &reg_learn,
+        1,
+        &|_, _, _| {},
+    )?;
     let train_regular_s = t0.elapsed().as_secs_f64();
     let train_irregular_s = if skip_irregular {
         None
     } else {
         progress("train robot-irregular");
         let t0 = Instant::now();
-        train(&irr_setting, generalization(&irregular), &irr_learn, 1, &|_, _, _| {})?;
+        train(
+            &irr_setting,
+            generalization(&irregular),
+            &irr_learn,
+            1,
+            &|_, _, _| {},
+        )?;
         Some(t0.elapsed().as_secs_f64())
     };
     Ok(BenchReport {
@@ -288,16 +334,25 @@ impl BenchReport {
         ));
         s.push_str(&format!(
             "labels/s horizon 1: {:.0} (1 thread), {:.0} ({} threads), scaling {:.2}x\n",
-            self.labels_per_s_h1[0], self.labels_per_s_h1[1], self.threads, self.labels_per_s_h1[1] / self.labels_per_s_h1[0]
+            self.labels_per_s_h1[0],
+            self.labels_per_s_h1[1],
+            self.threads,
+            self.labels_per_s_h1[1] / self.labels_per_s_h1[0]
         ));
         s.push_str(&format!(
             "labels/s horizon 60: {:.0} (1 thread), {:.0} ({} threads), scaling {:.2}x\n",
-            self.labels_per_s_h60[0], self.labels_per_s_h60[1], self.threads, self.labels_per_s_h60[1] / self.labels_per_s_h60[0]
+            self.labels_per_s_h60[0],
+            self.labels_per_s_h60[1],
+            self.threads,
+            self.labels_per_s_h60[1] / self.labels_per_s_h60[0]
         ));
         for (n, t) in &self.svm_fit_s {
             s.push_str(&format!("SVM fit {n} samples: {t:.3} s\n"));
         }
-        s.push_str(&format!("train robot-regular: {:.2} s\n", self.train_regular_s));
+        s.push_str(&format!(
+            "train robot-regular: {:.2} s\n",
+            self.train_regular_s
+        ));
         match self.train_irregular_s {
             Some(t) => s.push_str(&format!("train robot-irregular: {t:.2} s\n")),
             None => s.push_str("train robot-irregular: skipped\n"),

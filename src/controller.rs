@@ -130,7 +130,11 @@ impl FeatureMap {
     }
 
     /// `z(s)` and the Jacobian `dz/ds` (rows: features; columns: `x, y, θ, v`).
-    pub fn features_jacobian(&self, s: &RobotState, reference: [f64; 2]) -> ([f64; 4], [[f64; 4]; 4]) {
+    pub fn features_jacobian(
+        &self,
+        s: &RobotState,
+        reference: [f64; 2],
+    ) -> ([f64; 4], [[f64; 4]; 4]) {
         let dx = s[0] - reference[0];
         let dy = s[1] - reference[1];
         match self {
@@ -146,10 +150,10 @@ impl FeatureMap {
             Self::Polar => {
                 let d2 = dx * dx + dy * dy;
                 let d = d2.sqrt();
-                // β = atan2(-dy, -dx) points at the reference: dβ/dx = dy/d², dβ/dy = -dx/d².
+                // β = atan2(-dy, -dx) points at the reference: dβ/dx = -dy/d², dβ/dy = dx/d².
                 let phi = s[2] - (-dy).atan2(-dx);
                 let (sp, cp) = phi.sin_cos();
-                let dphi = [-dy / d2, dx / d2, 1.0, 0.0];
+                let dphi = [dy / d2, -dx / d2, 1.0, 0.0];
                 (
                     [d, cp, sp, s[3]],
                     [
@@ -187,7 +191,13 @@ pub fn static_features(s: &RobotState, reference: [f64; 2]) -> [f64; 4] {
 /// `dH/dz . z' + pH H >= 0` with `z' = (dz/ds) (f(s) + g(s) u)`, where for the
 /// robot `f = (v cos θ, v sin θ, 0, 0)` and `g u = (0, 0, u1, u2)`; for the
 /// relative features this is `z' = (v cos θ, v sin θ, u1, u2)`.
-pub fn learned_row(h: &Quadratic4, map: FeatureMap, s: &RobotState, reference: [f64; 2], p_h: f64) -> (Row, f64) {
+pub fn learned_row(
+    h: &Quadratic4,
+    map: FeatureMap,
+    s: &RobotState,
+    reference: [f64; 2],
+    p_h: f64,
+) -> (Row, f64) {
     let (z, jac) = map.features_jacobian(s, reference);
     let (value, grad) = h.value_gradient(&z);
     // dH/ds = grad^T J.
@@ -310,7 +320,6 @@ pub struct RobotController {
     linear: Vec<f64>,
 }
 
-
 impl RobotController {
     /// A controller whose buffers hold up to `max_hard_rows` disk and learned rows
     /// before they grow (growth happens only when more obstacles become active).
@@ -364,7 +373,11 @@ impl RobotController {
         self.soft.resize(self.hard.len(), false);
         for l in learned {
             let (row, value) = learned_row(l.h, l.features, s, l.reference, g.p_h);
-            if !(row.c.is_finite() && row.a[0].is_finite() && row.a[1].is_finite() && value.is_finite()) {
+            if !(row.c.is_finite()
+                && row.a[0].is_finite()
+                && row.a[1].is_finite()
+                && value.is_finite())
+            {
                 return Err(ControlError::LearnedNotFinite(*s));
             }
             self.hard.push(row);
@@ -386,7 +399,11 @@ impl RobotController {
     }
 
     /// Solves with the rows already in the buffer (see [`Self::build_hard_rows`]).
-    pub fn solve_built(&mut self, s: &RobotState, dest: [f64; 2]) -> Result<QpOutcome, ControlError> {
+    pub fn solve_built(
+        &mut self,
+        s: &RobotState,
+        dest: [f64; 2],
+    ) -> Result<QpOutcome, ControlError> {
         let lim = self.settings.limits;
         let g = self.settings.gains;
         let n_soft = self.soft.iter().filter(|v| **v).count();
@@ -399,18 +416,43 @@ impl RobotController {
         self.a.clear();
         self.b.clear();
         // Row `coef . (u1, u2, delta1, delta2) + slack >= b`, zero-padded to n columns.
-        let push = |coef: [f64; 4], slack: Option<usize>, b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
-            av.extend_from_slice(&coef);
-            for j in 0..n_soft {
-                av.push(if slack == Some(j) { 1.0 } else { 0.0 });
-            }
-            bv.push(b);
-        };
+        let push =
+            |coef: [f64; 4], slack: Option<usize>, b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
+                av.extend_from_slice(&coef);
+                for j in 0..n_soft {
+                    av.push(if slack == Some(j) { 1.0 } else { 0.0 });
+                }
+                bv.push(b);
+            };
         if !self.settings.relax_bounds {
-            push([1.0, 0.0, 0.0, 0.0], None, -lim.u1_max, &mut self.a, &mut self.b);
-            push([-1.0, 0.0, 0.0, 0.0], None, -lim.u1_max, &mut self.a, &mut self.b);
-            push([0.0, 1.0, 0.0, 0.0], None, -lim.u2_max, &mut self.a, &mut self.b);
-            push([0.0, -1.0, 0.0, 0.0], None, -lim.u2_max, &mut self.a, &mut self.b);
+            push(
+                [1.0, 0.0, 0.0, 0.0],
+                None,
+                -lim.u1_max,
+                &mut self.a,
+                &mut self.b,
+            );
+            push(
+                [-1.0, 0.0, 0.0, 0.0],
+                None,
+                -lim.u1_max,
+                &mut self.a,
+                &mut self.b,
+            );
+            push(
+                [0.0, 1.0, 0.0, 0.0],
+                None,
+                -lim.u2_max,
+                &mut self.a,
+                &mut self.b,
+            );
+            push(
+                [0.0, -1.0, 0.0, 0.0],
+                None,
+                -lim.u2_max,
+                &mut self.a,
+                &mut self.b,
+            );
         }
         let mut next_slack = 0;
         for (r, &soft) in self.hard.iter().zip(&self.soft) {
@@ -418,18 +460,37 @@ impl RobotController {
                 next_slack += 1;
                 next_slack - 1
             });
-            push([r.a[0], r.a[1], 0.0, 0.0], slack, -r.c, &mut self.a, &mut self.b);
+            push(
+                [r.a[0], r.a[1], 0.0, 0.0],
+                slack,
+                -r.c,
+                &mut self.a,
+                &mut self.b,
+            );
         }
         let clf = ClfRows::toward(s, dest, lim.v_max, g.slow_radius, g.clf_eps);
         let e = clf.heading_error;
         let ev = clf.speed_error;
         // 2 e u1 + eps e² <= delta1  <=>  -2 e u1 + delta1 >= eps e².
-        push([-2.0 * e, 0.0, 1.0, 0.0], None, clf.eps * e * e, &mut self.a, &mut self.b);
-        push([0.0, -2.0 * ev, 0.0, 1.0], None, clf.eps * ev * ev, &mut self.a, &mut self.b);
+        push(
+            [-2.0 * e, 0.0, 1.0, 0.0],
+            None,
+            clf.eps * e * e,
+            &mut self.a,
+            &mut self.b,
+        );
+        push(
+            [0.0, -2.0 * ev, 0.0, 1.0],
+            None,
+            clf.eps * ev * ev,
+            &mut self.a,
+            &mut self.b,
+        );
         let m = self.b.len();
         if n > self.solver.max_vars() || m > self.solver.max_rows() {
             // More active obstacles than sized for: grow once, then reuse.
-            self.solver = QpSolver::new(n.max(self.solver.max_vars()), m.max(self.solver.max_rows()));
+            self.solver =
+                QpSolver::new(n.max(self.solver.max_vars()), m.max(self.solver.max_rows()));
         }
         let problem = QpProblem::diagonal(&self.diagonal, &self.linear, &self.a, &self.b);
         match self.solver.solve(&problem)? {
@@ -442,5 +503,111 @@ impl RobotController {
             }
             QpStatus::Infeasible => Ok(QpOutcome::Infeasible),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::system::unicycle_exact_step;
+    use proptest::prelude::*;
+
+    fn random_quadratic(seed: &[f64; 8]) -> Quadratic4 {
+        let mut q_mat = [[0.0; 4]; 4];
+        for i in 0..4 {
+            for j in 0..4 {
+                q_mat[i][j] = 0.1 * (seed[(i + 2 * j) % 8] - 0.5) * (1.0 + (i * j) as f64 * 0.1);
+            }
+        }
+        Quadratic4 {
+            q_mat,
+            q_vec: [seed[0] - 0.5, seed[1] - 0.5, seed[2] - 0.5, seed[3] - 0.5],
+            c: seed[4],
+        }
+    }
+
+    proptest! {
+        /// The learned row is `dH/dt + pH H` along the flow: compare with a
+        /// central difference of `H` along the exact step, for both feature maps.
+        #[test]
+        fn learned_row_is_the_time_derivative(
+            x in -20.0..20.0f64, y in -20.0..20.0f64, th in -3.0..3.0f64, v in 0.0..2.0f64,
+            u1 in -0.2..0.2f64, u2 in -0.5..0.5f64,
+            seed in proptest::array::uniform8(0.0..1.0f64),
+        ) {
+            prop_assume!(x.hypot(y) > 1.0);
+            let h = random_quadratic(&seed);
+            for map in [FeatureMap::Relative, FeatureMap::Polar] {
+                let s = [x, y, th, v];
+                let (row, value) = learned_row(&h, map, &s, [0.0, 0.0], 1.0);
+                let eps = 1e-5;
+                let fwd = unicycle_exact_step(&s, &[u1, u2], eps);
+                let bwd = unicycle_exact_step(&s, &[u1, u2], -eps);
+                let hf = h.value_gradient(&map.features(&fwd, [0.0, 0.0])).0;
+                let hb = h.value_gradient(&map.features(&bwd, [0.0, 0.0])).0;
+                let numeric = (hf - hb) / (2.0 * eps) + value;
+                let analytic = row.value(&[u1, u2]);
+                prop_assert!((numeric - analytic).abs() < 1e-5 * (1.0 + analytic.abs()), "{map:?}: {numeric} vs {analytic}");
+            }
+        }
+    }
+
+    #[test]
+    fn polar_features_are_rotation_invariant() {
+        let s = [3.0, 4.0, 0.3, 1.5];
+        let z = FeatureMap::Polar.features(&s, [0.0, 0.0]);
+        let a: f64 = 1.1;
+        let (sa, ca) = a.sin_cos();
+        let rotated = [ca * 3.0 - sa * 4.0, sa * 3.0 + ca * 4.0, 0.3 + a, 1.5];
+        let zr = FeatureMap::Polar.features(&rotated, [0.0, 0.0]);
+        for i in 0..4 {
+            assert!((z[i] - zr[i]).abs() < 1e-12);
+        }
+        // Heading straight at the centre: phi = 0.
+        let toward = FeatureMap::Polar.features(&[-5.0, 0.0, 0.0, 1.0], [0.0, 0.0]);
+        assert!((toward[1] - 1.0).abs() < 1e-15 && toward[2].abs() < 1e-15);
+        assert_eq!(toward[0], 5.0);
+    }
+
+    #[test]
+    fn names_round_trip() {
+        for m in [FeatureMap::Relative, FeatureMap::Polar] {
+            let names: Vec<String> = m.names().iter().map(|s| s.to_string()).collect();
+            assert_eq!(FeatureMap::from_names(&names), Some(m));
+        }
+        assert_eq!(FeatureMap::from_names(&["a".into()]), None);
+    }
+
+    /// Outside `H >= 0` a learned row that no control can meet is relaxed, not infeasible.
+    #[test]
+    fn learned_row_is_soft_only_outside() {
+        let impossible = Quadratic4 {
+            q_mat: [[0.0; 4]; 4],
+            q_vec: [0.0, 0.0, 0.0, 0.0],
+            c: -1.0,
+        };
+        let s = [0.0, 0.0, 0.0, 1.0];
+        let learned = [ActiveLearned {
+            h: &impossible,
+            features: FeatureMap::Relative,
+            reference: [10.0, 10.0],
+        }];
+        let mut soft = RobotController::new(ControllerSettings::default(), 2);
+        assert!(matches!(
+            soft.solve(&s, [5.0, 0.0], &[], &learned).unwrap(),
+            QpOutcome::Feasible { .. }
+        ));
+        assert_eq!(soft.relaxed_rows(), &[false, false, true]);
+        let mut hard = RobotController::new(
+            ControllerSettings {
+                soften_outside: false,
+                ..ControllerSettings::default()
+            },
+            2,
+        );
+        assert_eq!(
+            hard.solve(&s, [5.0, 0.0], &[], &learned).unwrap(),
+            QpOutcome::Infeasible
+        );
     }
 }

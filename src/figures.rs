@@ -18,7 +18,11 @@ pub fn scenario_disks(scenario: &Scenario, sensed: &[bool]) -> Vec<Disk> {
                 safe_radius: d.radius,
                 physical_radius: (d.radius - scenario.sensor.margin).max(0.0),
                 sensed: sensed.get(i).copied().unwrap_or(false),
-                label: if many { format!("{}{}", o.label, k + 1) } else { o.label.clone() },
+                label: if many {
+                    format!("{}{}", o.label, k + 1)
+                } else {
+                    o.label.clone()
+                },
             });
         }
     }
@@ -35,7 +39,11 @@ pub struct LabelledRun<'a> {
 
 /// Map of one or more runs: obstacles (safe and physical radii, sensed ones
 /// marked), paths, destinations, failures.
-pub fn runs_map_svg(scenario: &Scenario, title: &str, runs: &[LabelledRun<'_>]) -> Result<String, PlotError> {
+pub fn runs_map_svg(
+    scenario: &Scenario,
+    title: &str,
+    runs: &[LabelledRun<'_>],
+) -> Result<String, PlotError> {
     let mut sensed = vec![false; scenario.obstacles.len()];
     for r in runs {
         for (s, t) in sensed.iter_mut().zip(&r.trajectory.sensed) {
@@ -45,7 +53,12 @@ pub fn runs_map_svg(scenario: &Scenario, title: &str, runs: &[LabelledRun<'_>]) 
     let paths = runs
         .iter()
         .map(|r| {
-            let pts: Vec<(f64, f64)> = r.trajectory.steps.iter().map(|s| (s.state[0], s.state[1])).collect();
+            let pts: Vec<(f64, f64)> = r
+                .trajectory
+                .steps
+                .iter()
+                .map(|s| (s.state[0], s.state[1]))
+                .collect();
             Path {
                 label: r.label.clone(),
                 failed_at: r.trajectory.infeasible_at.and_then(|_| pts.last().copied()),
@@ -68,7 +81,12 @@ pub fn runs_map_svg(scenario: &Scenario, title: &str, runs: &[LabelledRun<'_>]) 
 }
 
 /// `u1` and `u2` against time with their bounds, one series per run.
-pub fn controls_svg(scenario: &Scenario, title: &str, runs: &[LabelledRun<'_>], relaxed: bool) -> Result<String, PlotError> {
+pub fn controls_svg(
+    scenario: &Scenario,
+    title: &str,
+    runs: &[LabelledRun<'_>],
+    relaxed: bool,
+) -> Result<String, PlotError> {
     let series = |k: usize| -> Vec<Series> {
         runs.iter()
             .map(|r| {
@@ -89,7 +107,11 @@ pub fn controls_svg(scenario: &Scenario, title: &str, runs: &[LabelledRun<'_>], 
     let lim = scenario.limits;
     let bounds = |b: f64| Some((-b, b));
     crate::plot::time_svg(&TimeFigure {
-        title: if relaxed { format!("{title} (control bounds relaxed)") } else { title.to_owned() },
+        title: if relaxed {
+            format!("{title} (control bounds relaxed)")
+        } else {
+            title.to_owned()
+        },
         x_label: "t [s]".into(),
         panels: vec![
             TimePanel {

@@ -126,12 +126,7 @@ fn lift<S: ControlAffine, D: Scalar>(sys: &S, x: &[D], u: &[D]) -> Vec<Dual<D>> 
         .collect()
 }
 
-fn lie0<S: ControlAffine, B: BarrierFunction, D: Scalar>(
-    _sys: &S,
-    b: &B,
-    x: &[D],
-    _u: &[D],
-) -> D {
+fn lie0<S: ControlAffine, B: BarrierFunction, D: Scalar>(_sys: &S, b: &B, x: &[D], _u: &[D]) -> D {
     b.eval(x)
 }
 
@@ -259,7 +254,9 @@ impl<B: BarrierFunction> Hocbf<B> {
             .sum::<f64>()
             + self.gains[m - 1] * psi_last;
         if !c.is_finite() {
-            return Err(HocbfError::Undefined { what: "constant term" });
+            return Err(HocbfError::Undefined {
+                what: "constant term",
+            });
         }
         if a.iter().any(|v| !v.is_finite()) {
             return Err(HocbfError::Undefined {
@@ -315,10 +312,10 @@ mod tests {
             let h = Hocbf::new(DiskBarrier { center: [ox, oy], radius: 7.0 }, vec![2.0, 0.5]).unwrap();
             let auto = h.row(&Unicycle, &[x, y, th, v]).unwrap();
             let closed = circle_row(&[x, y, th, v], [ox, oy], 7.0, 2.0, 0.5).unwrap();
-            let scale = 1.0 + closed.c.abs();
-            prop_assert!((auto.a[0] - closed.a[0]).abs() < 1e-12 * (1.0 + closed.a[0].abs()));
-            prop_assert!((auto.a[1] - closed.a[1]).abs() < 1e-12 * (1.0 + closed.a[1].abs()));
-            prop_assert!((auto.c - closed.c).abs() < 1e-12 * scale);
+            let scale = 1.0 + closed.row.c.abs();
+            prop_assert!((auto.a[0] - closed.row.a[0]).abs() < 1e-12 * (1.0 + closed.row.a[0].abs()));
+            prop_assert!((auto.a[1] - closed.row.a[1]).abs() < 1e-12 * (1.0 + closed.row.a[1].abs()));
+            prop_assert!((auto.c - closed.row.c).abs() < 1e-12 * scale);
             prop_assert!((auto.psi[1] - closed.psi1).abs() < 1e-12 * (1.0 + closed.psi1.abs()));
         }
     }
@@ -341,7 +338,14 @@ mod tests {
                 out.copy_from_slice(&[D::from(1.0), D::from(0.0), D::from(0.0), D::from(1.0)]);
             }
         }
-        let h = Hocbf::new(DiskBarrier { center: [0.0, 0.0], radius: 1.0 }, vec![3.0]).unwrap();
+        let h = Hocbf::new(
+            DiskBarrier {
+                center: [0.0, 0.0],
+                radius: 1.0,
+            },
+            vec![3.0],
+        )
+        .unwrap();
         let row = h.row(&Integrator, &[3.0, 4.0]).unwrap();
         assert!((row.a[0] - 0.6).abs() < 1e-15);
         assert!((row.a[1] - 0.8).abs() < 1e-15);
@@ -390,7 +394,14 @@ mod tests {
 
     #[test]
     fn undefined_at_centre() {
-        let h = Hocbf::new(DiskBarrier { center: [1.0, 2.0], radius: 7.0 }, vec![2.0, 0.5]).unwrap();
+        let h = Hocbf::new(
+            DiskBarrier {
+                center: [1.0, 2.0],
+                radius: 7.0,
+            },
+            vec![2.0, 0.5],
+        )
+        .unwrap();
         assert!(matches!(
             h.row(&Unicycle, &[1.0, 2.0, 0.0, 1.0]),
             Err(HocbfError::Undefined { .. })

@@ -66,21 +66,35 @@ pub fn create_dir(path: &Path) -> Result<(), IoError> {
 }
 
 /// Parses CSV text with exactly the columns `header` (in order) of finite numbers.
-pub fn parse_numeric_csv(text: &str, header: &[&str], source_name: &str) -> Result<Vec<Vec<f64>>, IoError> {
+pub fn parse_numeric_csv(
+    text: &str,
+    header: &[&str],
+    source_name: &str,
+) -> Result<Vec<Vec<f64>>, IoError> {
     let err = |line: usize, message: String| IoError::Csv {
         source_name: source_name.to_owned(),
         line,
         message,
     };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, first) = lines
-        .next()
-        .ok_or_else(|| err(1, format!("empty input: expected a header `{}`", header.join(","))))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, first) = lines.next().ok_or_else(|| {
+        err(
+            1,
+            format!("empty input: expected a header `{}`", header.join(",")),
+        )
+    })?;
     let got: Vec<&str> = first.split(',').map(str::trim).collect();
     if got != header {
         return Err(err(
             1,
-            format!("header is `{}`, expected `{}`", got.join(","), header.join(",")),
+            format!(
+                "header is `{}`, expected `{}`",
+                got.join(","),
+                header.join(",")
+            ),
         ));
     }
     let mut rows = Vec::new();
@@ -89,7 +103,12 @@ pub fn parse_numeric_csv(text: &str, header: &[&str], source_name: &str) -> Resu
         if fields.len() != header.len() {
             return Err(err(
                 i + 1,
-                format!("{} fields, expected {} ({})", fields.len(), header.len(), header.join(",")),
+                format!(
+                    "{} fields, expected {} ({})",
+                    fields.len(),
+                    header.len(),
+                    header.join(",")
+                ),
             ));
         }
         let mut row = Vec::with_capacity(header.len());
@@ -114,13 +133,30 @@ mod tests {
     #[test]
     fn csv_errors_name_line_and_column() {
         let h = ["dx", "dy"];
-        assert!(parse_numeric_csv("", &h, "in").unwrap_err().to_string().contains("empty"));
-        assert!(parse_numeric_csv("dx,dz\n", &h, "in").unwrap_err().to_string().contains("header"));
-        let e = parse_numeric_csv("dx,dy\n1,2\n1,x\n", &h, "in").unwrap_err().to_string();
+        assert!(
+            parse_numeric_csv("", &h, "in")
+                .unwrap_err()
+                .to_string()
+                .contains("empty")
+        );
+        assert!(
+            parse_numeric_csv("dx,dz\n", &h, "in")
+                .unwrap_err()
+                .to_string()
+                .contains("header")
+        );
+        let e = parse_numeric_csv("dx,dy\n1,2\n1,x\n", &h, "in")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 3") && e.contains("`dy`"), "{e}");
-        let e = parse_numeric_csv("dx,dy\n1,NaN\n", &h, "in").unwrap_err().to_string();
+        let e = parse_numeric_csv("dx,dy\n1,NaN\n", &h, "in")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not finite"), "{e}");
-        assert_eq!(parse_numeric_csv("dx,dy\n1,2\n", &h, "in").unwrap(), vec![vec![1.0, 2.0]]);
+        assert_eq!(
+            parse_numeric_csv("dx,dy\n1,2\n", &h, "in").unwrap(),
+            vec![vec![1.0, 2.0]]
+        );
     }
 
     #[test]

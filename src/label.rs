@@ -19,8 +19,8 @@ use rayon::prelude::*;
 
 use crate::barrier::circle_row;
 use crate::controller::{
-    ActiveDisk, ActiveLearned, ControlError, ControllerSettings, QpOutcome, Quadratic4,
-    RobotController, FeatureMap,
+    ActiveDisk, ActiveLearned, ControlError, ControllerSettings, FeatureMap, QpOutcome, Quadratic4,
+    RobotController,
 };
 use crate::scenario::{Scenario, ScenarioError, TrainingSpec, type_disks_at};
 use crate::system::{RobotState, unicycle_exact_step};
@@ -76,13 +76,20 @@ pub struct LabelSetting {
 
 impl LabelSetting {
     /// The setting of `scenario.training`, with horizon overridden if given.
-    pub fn from_scenario(scenario: &Scenario, horizon: Option<usize>) -> Result<Self, ScenarioError> {
-        let t: &TrainingSpec = scenario.training.as_ref().ok_or_else(|| ScenarioError::Invalid {
-            source_name: scenario.source_name.clone(),
-            field: "training".into(),
-            value: "(absent)".into(),
-            expected: "a [training] table to label or learn with".into(),
-        })?;
+    pub fn from_scenario(
+        scenario: &Scenario,
+        horizon: Option<usize>,
+    ) -> Result<Self, ScenarioError> {
+        let t: &TrainingSpec =
+            scenario
+                .training
+                .as_ref()
+                .ok_or_else(|| ScenarioError::Invalid {
+                    source_name: scenario.source_name.clone(),
+                    field: "training".into(),
+                    value: "(absent)".into(),
+                    expected: "a [training] table to label or learn with".into(),
+                })?;
         let ty = scenario
             .type_index(&t.type_name)
             .map(|i| &scenario.types[i])
@@ -147,7 +154,10 @@ impl LabelSetting {
 
     /// A controller sized for this setting.
     pub fn controller(&self) -> RobotController {
-        RobotController::new(self.controller.clone(), self.disks.len() + self.surfaces.len())
+        RobotController::new(
+            self.controller.clone(),
+            self.disks.len() + self.surfaces.len(),
+        )
     }
 
     /// Label of relative state `z` at horizon `self.horizon`.
@@ -248,8 +258,16 @@ mod tests {
             let rows = ctl.hard_rows().to_vec();
             let lp = box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-9);
             // States within 1e-7 of the boundary may differ by tolerance (SPEC §12).
-            let robust = box_lp_feasible(&rows, lim.u1_max, lim.u2_max, -1e-7)
-                == box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-7);
+            let shifted = |delta: f64| -> Vec<crate::barrier::Row> {
+                rows.iter()
+                    .map(|r| crate::barrier::Row {
+                        a: r.a,
+                        c: r.c + delta,
+                    })
+                    .collect()
+            };
+            let robust = box_lp_feasible(&shifted(-1e-7), lim.u1_max, lim.u2_max, 1e-9)
+                == box_lp_feasible(&shifted(1e-7), lim.u1_max, lim.u2_max, 1e-9);
             if !robust {
                 near += 1;
                 continue;

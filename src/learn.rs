@@ -103,9 +103,21 @@ impl LearnSettings {
             eps: 0.001,
             max_iterations: 6,
             schedule: vec![
-                IterationCounts { rate_samples: 20_000, train: 2_000, accuracy: 1_000 },
-                IterationCounts { rate_samples: 10_000, train: 800, accuracy: 200 },
-                IterationCounts { rate_samples: 60_000, train: 600, accuracy: 200 },
+                IterationCounts {
+                    rate_samples: 20_000,
+                    train: 2_000,
+                    accuracy: 1_000,
+                },
+                IterationCounts {
+                    rate_samples: 10_000,
+                    train: 800,
+                    accuracy: 200,
+                },
+                IterationCounts {
+                    rate_samples: 60_000,
+                    train: 600,
+                    accuracy: 200,
+                },
             ],
             test_samples: 25_000,
             generalization_samples: 20_000,
@@ -126,9 +138,21 @@ impl LearnSettings {
     pub fn table_two() -> Self {
         Self {
             schedule: vec![
-                IterationCounts { rate_samples: 36_000, train: 5_000, accuracy: 1_000 },
-                IterationCounts { rate_samples: 90_000, train: 1_200, accuracy: 800 },
-                IterationCounts { rate_samples: 270_000, train: 1_000, accuracy: 200 },
+                IterationCounts {
+                    rate_samples: 36_000,
+                    train: 5_000,
+                    accuracy: 1_000,
+                },
+                IterationCounts {
+                    rate_samples: 90_000,
+                    train: 1_200,
+                    accuracy: 800,
+                },
+                IterationCounts {
+                    rate_samples: 270_000,
+                    train: 1_000,
+                    accuracy: 200,
+                },
             ],
             test_samples: 100_000,
             generalization_samples: 100_000,
@@ -235,7 +259,11 @@ pub struct Measured {
 impl Measured {
     fn new(count: usize, of: usize) -> Self {
         Self {
-            value: if of == 0 { 0.0 } else { count as f64 / of as f64 },
+            value: if of == 0 {
+                0.0
+            } else {
+                count as f64 / of as f64
+            },
             count,
             of,
         }
@@ -310,7 +338,8 @@ fn balanced_split(
     let want = (train + accuracy) / 2;
     let per_class = want.min(pos.len()).min(neg.len());
     // Keep the train:accuracy proportion when a class is short.
-    let train_per = ((per_class as f64) * train as f64 / (train + accuracy) as f64).round() as usize;
+    let train_per =
+        ((per_class as f64) * train as f64 / (train + accuracy) as f64).round() as usize;
     let train_per = train_per.clamp(1.min(per_class), per_class);
     let mut tr = Vec::new();
     let mut te = Vec::new();
@@ -344,9 +373,15 @@ fn boundary_samples(setting: &LabelSetting, n: usize, width: f64, seed: u64) -> 
 }
 
 /// Labels `states` with `setting` and counts.
-fn label_counts(setting: &LabelSetting, states: &[[f64; 4]]) -> Result<(Vec<Label>, usize, usize), LearnError> {
+fn label_counts(
+    setting: &LabelSetting,
+    states: &[[f64; 4]],
+) -> Result<(Vec<Label>, usize, usize), LearnError> {
     let labels = setting.label_all(states)?;
-    let admissible = labels.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let admissible = labels
+        .iter()
+        .filter(|l| **l != Label::NotAdmissible)
+        .count();
     let infeasible = labels.iter().filter(|l| **l == Label::Infeasible).count();
     Ok((labels, admissible, infeasible))
 }
@@ -374,7 +409,11 @@ pub fn train(
     let mut all_samples = Vec::new();
     for k in 0..settings.max_iterations {
         let counts = settings.counts(k);
-        progress(&format!("iteration {} labelling", k + 1), k, settings.max_iterations);
+        progress(
+            &format!("iteration {} labelling", k + 1),
+            k,
+            settings.max_iterations,
+        );
         let states = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 1));
         let (labels, admissible, infeasible) = label_counts(&setting, &states)?;
         let rate = Measured::new(infeasible, admissible).value;
@@ -406,30 +445,57 @@ pub fn train(
         let needed = (counts.train + counts.accuracy) / 2;
         let mut pool = labelled.clone();
         let mut batch = 0;
-        while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < settings.top_up_batches {
+        while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < settings.top_up_batches
+        {
             batch += 1;
-            let extra = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 16 + batch as u64));
+            let extra = setting.sample_many(
+                counts.rate_samples,
+                setting.band,
+                seed_for(seed, k, 16 + batch as u64),
+            );
             let (extra_labels, _, _) = label_counts(&setting, &extra)?;
-            pool.extend(extra.iter().zip(&extra_labels).map(|(z, l)| (*z, l.as_i8())));
+            pool.extend(
+                extra
+                    .iter()
+                    .zip(&extra_labels)
+                    .map(|(z, l)| (*z, l.as_i8())),
+            );
         }
         if !setting.surfaces.is_empty() && settings.boundary_share > 0.0 {
             let wanted = (counts.rate_samples as f64 * settings.boundary_share).round() as usize;
-            let near = boundary_samples(&setting, wanted, settings.boundary_width, seed_for(seed, k, 64));
+            let near = boundary_samples(
+                &setting,
+                wanted,
+                settings.boundary_width,
+                seed_for(seed, k, 64),
+            );
             let mut at_boundary = setting.clone();
             at_boundary.horizon = settings.boundary_horizon.max(1);
             let (near_labels, _, _) = label_counts(&at_boundary, &near)?;
             // Boundary states go first so the balanced split sees them.
-            let mut front: Vec<([f64; 4], i8)> = near.iter().zip(&near_labels).map(|(z, l)| (*z, l.as_i8())).collect();
+            let mut front: Vec<([f64; 4], i8)> = near
+                .iter()
+                .zip(&near_labels)
+                .map(|(z, l)| (*z, l.as_i8()))
+                .collect();
             front.append(&mut pool);
             pool = front;
         }
         if settings.keep_negatives {
             for earlier in &all_samples[..all_samples.len() - 1] {
-                pool.extend(earlier.iter().filter(|s: &&([f64; 4], i8)| s.1 == -1).copied());
+                pool.extend(
+                    earlier
+                        .iter()
+                        .filter(|s: &&([f64; 4], i8)| s.1 == -1)
+                        .copied(),
+                );
             }
         }
         let (tr, te) = balanced_split(&pool, counts.train, counts.accuracy);
-        let x: Vec<f64> = tr.iter().flat_map(|(z, _)| setting.sample_features(z)).collect();
+        let x: Vec<f64> = tr
+            .iter()
+            .flat_map(|(z, _)| setting.sample_features(z))
+            .collect();
         let y: Vec<f64> = tr.iter().map(|(_, l)| f64::from(*l)).collect();
         let model = fit(&x, 4, &y, &settings.svm)?;
         let correct = te
@@ -461,8 +527,18 @@ pub fn train(
             .map(|&i| quadratic4(&models[i]))
             .collect::<Result<_, _>>()?;
     }
-    progress("final evaluation", settings.max_iterations, settings.max_iterations);
-    let evaluation = evaluate(&setting, generalization_band, settings.test_samples, settings.generalization_samples, seed)?;
+    progress(
+        "final evaluation",
+        settings.max_iterations,
+        settings.max_iterations,
+    );
+    let evaluation = evaluate(
+        &setting,
+        generalization_band,
+        settings.test_samples,
+        settings.generalization_samples,
+        seed,
+    )?;
     Ok(Trained {
         table,
         models,
@@ -484,14 +560,21 @@ pub fn evaluate(
     let test = setting.sample_many(test_samples, setting.band, seed_for(seed, 1000, 2));
     let (_, admissible, infeasible) = label_counts(setting, &test)?;
     let in_band_rate = Measured::new(infeasible, admissible);
-    let gen_states = setting.sample_many(generalization_samples, generalization_band, seed_for(seed, 1000, 3));
+    let gen_states = setting.sample_many(
+        generalization_samples,
+        generalization_band,
+        seed_for(seed, 1000, 3),
+    );
     let (gen_labels, gen_adm, gen_inf) = label_counts(setting, &gen_states)?;
     let generalization_rate = Measured::new(gen_inf, gen_adm);
     // H >= 0 share among states inside every C_i (b >= 0, psi1 >= 0).
     let mut plain = setting.clone();
     plain.surfaces.clear();
     let (gen_plain, _, _) = label_counts(&plain, &gen_states)?;
-    let gen_in_c = gen_plain.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let gen_in_c = gen_plain
+        .iter()
+        .filter(|l| **l != Label::NotAdmissible)
+        .count();
     let gen_h_ok = gen_plain
         .iter()
         .zip(&gen_labels)
@@ -520,7 +603,11 @@ pub fn evaluate(
 fn thousands(n: usize) -> String {
     if n >= 1000 {
         let k = n as f64 / 1000.0;
-        if (k - k.round()).abs() < 1e-9 { format!("{}k", k.round()) } else { format!("{k:.1}k") }
+        if (k - k.round()).abs() < 1e-9 {
+            format!("{}k", k.round())
+        } else {
+            format!("{k:.1}k")
+        }
     } else {
         n.to_string()
     }
@@ -531,7 +618,10 @@ pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
     let mut out = String::from("iter. | QP inf. rate | classi. accu. | train | test\n");
     out.push_str("------+--------------+---------------+-------+------------------\n");
     for r in table {
-        let acc = r.accuracy.map(|a| format!("{a:.4}")).unwrap_or_else(|| "-".into());
+        let acc = r
+            .accuracy
+            .map(|a| format!("{a:.4}"))
+            .unwrap_or_else(|| "-".into());
         out.push_str(&format!(
             "{:<5} | {:<12.4} | {:<13} | {:<5} | {} ({})   [{} infeasible of {} admissible]\n",
             r.iteration,
@@ -571,9 +661,17 @@ pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
 pub fn format_evaluation(e: &Evaluation) -> String {
     format!(
         "in-band infeasibility rate: {:.6} ({} of {} admissible)\ngeneralization infeasibility rate: {:.6} ({} of {})\ngeneralization H >= 0: {:.6} ({} of {})\ncoverage: {:.6} ({} of {})",
-        e.in_band_rate.value, e.in_band_rate.count, e.in_band_rate.of,
-        e.generalization_rate.value, e.generalization_rate.count, e.generalization_rate.of,
-        e.generalization_h_nonnegative.value, e.generalization_h_nonnegative.count, e.generalization_h_nonnegative.of,
-        e.coverage.value, e.coverage.count, e.coverage.of
+        e.in_band_rate.value,
+        e.in_band_rate.count,
+        e.in_band_rate.of,
+        e.generalization_rate.value,
+        e.generalization_rate.count,
+        e.generalization_rate.of,
+        e.generalization_h_nonnegative.value,
+        e.generalization_h_nonnegative.count,
+        e.generalization_h_nonnegative.of,
+        e.coverage.value,
+        e.coverage.count,
+        e.coverage.of
     )
 }

@@ -7,16 +7,16 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
-use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
-use feasible::learn::{evaluate, format_evaluation, format_table, train};
-use feasible::model::{ModelFile, model_file, training_setup};
 use feasible::controller::FeatureMap;
-use feasible::sim::TypeConstraint;
-use indicatif::{ProgressBar, ProgressStyle};
+use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
 use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
 use feasible::label::LabelSetting;
+use feasible::learn::{evaluate, format_evaluation, format_table, train};
+use feasible::model::{ModelFile, model_file, training_setup};
 use feasible::scenario::Scenario;
+use feasible::sim::TypeConstraint;
 use feasible::sim::{RunSpec, simulate, trajectory_csv};
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// Learning feasibility constraints for control barrier functions (Xiao, Cassandras, Belta).
 #[derive(Parser)]
@@ -97,7 +97,9 @@ fn parse_features(s: &str) -> Result<FeatureMap, String> {
     match s {
         "relative" => Ok(FeatureMap::Relative),
         "polar" => Ok(FeatureMap::Polar),
-        other => Err(format!("unknown features `{other}`: expected `relative` or `polar`")),
+        other => Err(format!(
+            "unknown features `{other}`: expected `relative` or `polar`"
+        )),
     }
 }
 
@@ -158,7 +160,9 @@ struct LabelArgs {
 fn parse_point(s: &str) -> Result<[f64; 2], String> {
     let parts: Vec<&str> = s.split(',').collect();
     if parts.len() != 2 {
-        return Err(format!("expected X,Y (two numbers separated by a comma), got `{s}`"));
+        return Err(format!(
+            "expected X,Y (two numbers separated by a comma), got `{s}`"
+        ));
     }
     let mut p = [0.0; 2];
     for (i, part) in parts.iter().enumerate() {
@@ -189,15 +193,26 @@ fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<Ty
 fn run_simulate(args: SimulateArgs) -> Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     let constraints = load_constraints(&scenario, &args.constraint)?;
-    let controller_name = if constraints.is_empty() { "plain CBF-CLF-QP" } else { "with learned feasibility constraint" };
+    let controller_name = if constraints.is_empty() {
+        "plain CBF-CLF-QP"
+    } else {
+        "with learned feasibility constraint"
+    };
     if args.all_destinations && args.destination.is_some() {
         bail!("--destination and --all-destinations exclude each other");
     }
     let cases: Vec<(String, [f64; 4], [f64; 2])> = if args.all_destinations {
         if scenario.cases.is_empty() {
-            bail!("scenario `{}` has no [[cases]] for --all-destinations", scenario.name);
+            bail!(
+                "scenario `{}` has no [[cases]] for --all-destinations",
+                scenario.name
+            );
         }
-        scenario.cases.iter().map(|c| (c.name.clone(), scenario.case_start(c), c.destination)).collect()
+        scenario
+            .cases
+            .iter()
+            .map(|c| (c.name.clone(), scenario.case_start(c), c.destination))
+            .collect()
     } else {
         let d = args.destination.unwrap_or(scenario.destination);
         vec![(format!("({}, {})", d[0], d[1]), scenario.start, d)]
@@ -215,11 +230,16 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
     create_dir(&args.out)?;
     let runs: Vec<LabelledRun<'_>> = trajectories
         .iter()
-        .map(|(label, t)| LabelledRun { label: label.clone(), trajectory: t })
+        .map(|(label, t)| LabelledRun {
+            label: label.clone(),
+            trajectory: t,
+        })
         .collect();
     let title = format!("{}: {controller_name}, seed {}", scenario.name, args.seed);
     if args.all_destinations {
-        let mut table = String::from("case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance\n");
+        let mut table = String::from(
+            "case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance\n",
+        );
         for (name, t) in &trajectories {
             let csv_name = format!("trajectory_{name}.csv");
             write_file(&args.out, &csv_name, trajectory_csv(t).as_bytes())?;
@@ -238,12 +258,23 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
         }
         write_file(&args.out, "outcomes.csv", table.as_bytes())?;
         let ok = trajectories.iter().filter(|(_, t)| t.succeeded()).count();
-        println!("{ok}/{} cases feasible, clear and arrived", trajectories.len());
+        println!(
+            "{ok}/{} cases feasible, clear and arrived",
+            trajectories.len()
+        );
     } else {
-        write_file(&args.out, "trajectory.csv", trajectory_csv(&trajectories[0].1).as_bytes())?;
+        write_file(
+            &args.out,
+            "trajectory.csv",
+            trajectory_csv(&trajectories[0].1).as_bytes(),
+        )?;
         println!("{}", trajectories[0].1.summary());
     }
-    write_file(&args.out, "trajectory.svg", runs_map_svg(&scenario, &title, &runs)?.as_bytes())?;
+    write_file(
+        &args.out,
+        "trajectory.svg",
+        runs_map_svg(&scenario, &title, &runs)?.as_bytes(),
+    )?;
     write_file(
         &args.out,
         "controls.svg",
@@ -269,7 +300,9 @@ fn run_label(args: LabelArgs) -> Result<()> {
         ),
         None => {
             let mut s = String::new();
-            std::io::stdin().read_to_string(&mut s).context("reading standard input")?;
+            std::io::stdin()
+                .read_to_string(&mut s)
+                .context("reading standard input")?;
             (s, "<stdin>".to_owned())
         }
     };
@@ -346,8 +379,18 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let mut setting = LabelSetting::from_scenario(&scenario, None)?;
     let model = ModelFile::load(&args.constraint)?;
     setting.surfaces = model.constraint_for(&scenario)?.surfaces;
-    let generalization_band = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
-    let e = evaluate(&setting, generalization_band, args.samples, args.samples, args.seed)?;
+    let generalization_band = scenario
+        .training
+        .as_ref()
+        .map(|t| t.generalization_band)
+        .unwrap_or([13.0, 32.0]);
+    let e = evaluate(
+        &setting,
+        generalization_band,
+        args.samples,
+        args.samples,
+        args.seed,
+    )?;
     println!("{}", format_evaluation(&e));
     Ok(())
 }
@@ -384,9 +427,15 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     println!("Table I (robot-regular):");
     print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
     println!("Table I with polar features (ours):");
-    print!("{}", format_table(&r.regular_polar.table, &r.regular_polar.evaluation));
+    print!(
+        "{}",
+        format_table(&r.regular_polar.table, &r.regular_polar.evaluation)
+    );
     println!("Table II (robot-irregular):");
-    print!("{}", format_table(&r.irregular.table, &r.irregular.evaluation));
+    print!(
+        "{}",
+        format_table(&r.irregular.table, &r.irregular.evaluation)
+    );
     for (scenario, controller) in [
         ("robot-regular", "plain"),
         ("robot-regular", "learned"),
@@ -394,12 +443,28 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
         ("robot-irregular", "plain"),
         ("robot-irregular", "learned"),
     ] {
-        let sel: Vec<_> = r.outcomes.iter().filter(|o| o.scenario == scenario && o.controller == controller).collect();
-        let ok = sel.iter().filter(|o| o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()).count();
+        let sel: Vec<_> = r
+            .outcomes
+            .iter()
+            .filter(|o| o.scenario == scenario && o.controller == controller)
+            .collect();
+        let ok = sel
+            .iter()
+            .filter(|o| {
+                o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()
+            })
+            .count();
         let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
-        println!("{scenario} {controller}: {ok}/{} runs feasible, clear and arrived; {infeasible} with an infeasible QP", sel.len());
+        println!(
+            "{scenario} {controller}: {ok}/{} runs feasible, clear and arrived; {infeasible} with an infeasible QP",
+            sel.len()
+        );
     }
-    println!("report: {} ({:.1} s)", args.out.join("report.html").display(), r.seconds);
+    println!(
+        "report: {} ({:.1} s)",
+        args.out.join("report.html").display(),
+        r.seconds
+    );
     Ok(())
 }
 

@@ -138,7 +138,10 @@ impl ModelFile {
             message,
         };
         if self.format != FORMAT {
-            return Err(bad("format", format!("`{}`, expected `{FORMAT}`", self.format)));
+            return Err(bad(
+                "format",
+                format!("`{}`, expected `{FORMAT}`", self.format),
+            ));
         }
         if FeatureMap::from_names(&self.features).is_none() {
             return Err(bad(
@@ -152,24 +155,47 @@ impl ModelFile {
             ));
         }
         if self.kernel.kind != "poly2" {
-            return Err(bad("kernel.kind", format!("`{}`, expected `poly2`", self.kernel.kind)));
+            return Err(bad(
+                "kernel.kind",
+                format!("`{}`, expected `poly2`", self.kernel.kind),
+            ));
         }
         for (i, s) in self.surfaces.iter().enumerate() {
             let q = &s.quadratic;
-            let finite = q.q_mat.iter().flatten().chain(q.q_vec.iter()).all(|v| v.is_finite()) && q.c.is_finite();
+            let finite = q
+                .q_mat
+                .iter()
+                .flatten()
+                .chain(q.q_vec.iter())
+                .all(|v| v.is_finite())
+                && q.c.is_finite();
             if !finite {
-                return Err(bad(&format!("surfaces[{i}].quadratic"), "contains a non-finite number".into()));
+                return Err(bad(
+                    &format!("surfaces[{i}].quadratic"),
+                    "contains a non-finite number".into(),
+                ));
             }
             if !(s.p_h.is_finite() && s.p_h > 0.0) {
-                return Err(bad(&format!("surfaces[{i}].p_h"), format!("{} must be positive", s.p_h)));
+                return Err(bad(
+                    &format!("surfaces[{i}].p_h"),
+                    format!("{} must be positive", s.p_h),
+                ));
             }
             if s.dual_coef.len() != s.support_vectors.len() {
                 return Err(bad(
                     &format!("surfaces[{i}].dual_coef"),
-                    format!("{} coefficients for {} support vectors", s.dual_coef.len(), s.support_vectors.len()),
+                    format!(
+                        "{} coefficients for {} support vectors",
+                        s.dual_coef.len(),
+                        s.support_vectors.len()
+                    ),
                 ));
             }
-            if let Some(k) = s.support_vectors.iter().position(|v| v.len() != 4 || v.iter().any(|x| !x.is_finite())) {
+            if let Some(k) = s
+                .support_vectors
+                .iter()
+                .position(|v| v.len() != 4 || v.iter().any(|x| !x.is_finite()))
+            {
                 return Err(bad(
                     &format!("surfaces[{i}].support_vectors[{k}]"),
                     "expected 4 finite numbers".into(),
@@ -209,9 +235,13 @@ impl ModelFile {
 }
 
 /// The label setting and learning settings of `scenario.training`.
-pub fn training_setup(scenario: &Scenario) -> Result<(LabelSetting, LearnSettings), crate::scenario::ScenarioError> {
+pub fn training_setup(
+    scenario: &Scenario,
+) -> Result<(LabelSetting, LearnSettings), crate::scenario::ScenarioError> {
     let setting = LabelSetting::from_scenario(scenario, None)?;
-    let learn = scenario.learn_settings().unwrap_or_else(LearnSettings::table_one);
+    let learn = scenario
+        .learn_settings()
+        .unwrap_or_else(LearnSettings::table_one);
     Ok((setting, learn))
 }
 
@@ -223,11 +253,14 @@ pub fn model_file(
     trained: &Trained,
     seed: u64,
 ) -> Result<ModelFile, ModelError> {
-    let training = scenario.training.as_ref().ok_or_else(|| ModelError::Invalid {
-        path: scenario.source_name.clone(),
-        field: "training".into(),
-        message: "absent".into(),
-    })?;
+    let training = scenario
+        .training
+        .as_ref()
+        .ok_or_else(|| ModelError::Invalid {
+            path: scenario.source_name.clone(),
+            field: "training".into(),
+            message: "absent".into(),
+        })?;
     let obstacle_type = scenario
         .type_index(&training.type_name)
         .map(|i| scenario.types[i].clone())
@@ -260,7 +293,12 @@ pub fn model_file(
         scenario: scenario.name.clone(),
         obstacle_type,
         reference: setting.reference,
-        features: setting.features.names().iter().map(|s| (*s).to_owned()).collect(),
+        features: setting
+            .features
+            .names()
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect(),
         kernel: KernelSpec {
             kind: "poly2".into(),
             k1: learn.svm.k1,

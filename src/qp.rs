@@ -1122,7 +1122,12 @@ mod tests {
                 got: 1
             })
         );
-        let r = s.solve(&QpProblem::diagonal(&[1.0, 1.0], &[0.0, 0.0], &[1.0], &[0.0]));
+        let r = s.solve(&QpProblem::diagonal(
+            &[1.0, 1.0],
+            &[0.0, 0.0],
+            &[1.0],
+            &[0.0],
+        ));
         assert_eq!(
             r,
             Err(QpError::DimensionMismatch {
@@ -1139,7 +1144,12 @@ mod tests {
                 ..
             })
         ));
-        let r = s.solve(&QpProblem::diagonal(&[1.0], &[0.0], &[1.0, 1.0], &[0.0, 0.0]));
+        let r = s.solve(&QpProblem::diagonal(
+            &[1.0],
+            &[0.0],
+            &[1.0, 1.0],
+            &[0.0, 0.0],
+        ));
         assert!(matches!(
             r,
             Err(QpError::CapacityExceeded { what: "rows", .. })
@@ -1278,12 +1288,22 @@ mod tests {
     fn reuse_with_different_sizes() {
         let mut s = QpSolver::new(4, 8);
         assert_eq!(
-            s.solve(&QpProblem::diagonal(&[1.0; 4], &[0.0; 4], &[1.0; 4], &[1.0])),
+            s.solve(&QpProblem::diagonal(
+                &[1.0; 4],
+                &[0.0; 4],
+                &[1.0; 4],
+                &[1.0]
+            )),
             Ok(QpStatus::Solved)
         );
         assert_eq!(s.x().len(), 4);
         assert_eq!(
-            s.solve(&QpProblem::diagonal(&[1.0], &[0.0], &[1.0, -1.0], &[1.0, -2.0])),
+            s.solve(&QpProblem::diagonal(
+                &[1.0],
+                &[0.0],
+                &[1.0, -1.0],
+                &[1.0, -2.0]
+            )),
             Ok(QpStatus::Solved)
         );
         assert_eq!(s.x().len(), 1);

@@ -13,10 +13,12 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use thiserror::Error;
 
+use crate::controller::FeatureMap;
 use crate::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
 use crate::io::{IoError, create_dir, write_atomic};
-use crate::controller::FeatureMap;
-use crate::learn::{Evaluation, IterationRow, LearnError, LearnSettings, Trained, format_table, quadratic4, train};
+use crate::learn::{
+    Evaluation, IterationRow, LearnError, LearnSettings, Trained, format_table, quadratic4, train,
+};
 use crate::model::{ModelError, model_file, training_setup};
 use crate::plot::PlotError;
 use crate::scenario::{Scenario, ScenarioError};
@@ -175,9 +177,16 @@ fn run_study(
     if opts.quick && setting.horizon > 1 {
         learn.max_iterations = learn.max_iterations.min(4);
     }
-    progress(&format!("training {} (horizon {})", scenario.name, setting.horizon));
+    progress(&format!(
+        "training {} (horizon {})",
+        scenario.name, setting.horizon
+    ));
     let t0 = std::time::Instant::now();
-    let generalization = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+    let generalization = scenario
+        .training
+        .as_ref()
+        .map(|t| t.generalization_band)
+        .unwrap_or([13.0, 32.0]);
     let trained = train(&setting, generalization, &learn, opts.seed, &|_, _, _| {})?;
     let study = Study {
         scenario: scenario.name.clone(),
@@ -188,15 +197,27 @@ fn run_study(
         settings: learn.clone(),
     };
     let model = model_file(scenario, &setting, &learn, &trained, opts.seed)?;
-    let suffix = if setting.features == FeatureMap::Relative { "" } else { "_polar" };
+    let suffix = if setting.features == FeatureMap::Relative {
+        ""
+    } else {
+        "_polar"
+    };
     write_atomic(
-        &opts.out.join(format!("model_{}{suffix}.json", scenario.name)),
+        &opts
+            .out
+            .join(format!("model_{}{suffix}.json", scenario.name)),
         serde_json::to_string_pretty(&model)?.as_bytes(),
     )?;
     Ok((study, trained, setting))
 }
 
-fn outcome(scenario: &Scenario, controller: &str, case: &str, seed: u64, t: &Trajectory) -> Outcome {
+fn outcome(
+    scenario: &Scenario,
+    controller: &str,
+    case: &str,
+    seed: u64,
+    t: &Trajectory,
+) -> Outcome {
     Outcome {
         scenario: scenario.name.clone(),
         controller: controller.to_owned(),
@@ -255,7 +276,10 @@ struct Figure {
 }
 
 /// Runs everything and writes the report into `opts.out`.
-pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Reproduction, ReportError> {
+pub fn reproduce(
+    opts: &ReproduceOptions,
+    progress: &dyn Fn(&str),
+) -> Result<Reproduction, ReportError> {
     let t0 = std::time::Instant::now();
     create_dir(&opts.out)?;
     let regular = Scenario::load("robot-regular")?;
@@ -272,14 +296,38 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
         relax_bounds: false,
     };
     let plain = simulate(&regular, &[], &spec)?;
-    let relaxed = simulate(&regular, &[], &RunSpec { relax_bounds: true, ..spec.clone() })?;
-    write_atomic(&opts.out.join("fig4_plain.csv"), trajectory_csv(&plain).as_bytes())?;
-    write_atomic(&opts.out.join("fig4_relaxed.csv"), trajectory_csv(&relaxed).as_bytes())?;
-    let both = vec![("plain".to_owned(), plain.clone()), ("relaxed bounds".to_owned(), relaxed.clone())];
+    let relaxed = simulate(
+        &regular,
+        &[],
+        &RunSpec {
+            relax_bounds: true,
+            ..spec.clone()
+        },
+    )?;
+    write_atomic(
+        &opts.out.join("fig4_plain.csv"),
+        trajectory_csv(&plain).as_bytes(),
+    )?;
+    write_atomic(
+        &opts.out.join("fig4_relaxed.csv"),
+        trajectory_csv(&relaxed).as_bytes(),
+    )?;
+    let both = vec![
+        ("plain".to_owned(), plain.clone()),
+        ("relaxed bounds".to_owned(), relaxed.clone()),
+    ];
     figures.push(Figure {
         stem: "fig4a_trajectories".into(),
-        caption: format!("Fig. 4a: plain CBF-CLF-QP to (40, 35): {}; with the control box dropped: {}", plain.summary(), relaxed.summary()),
-        svg: runs_map_svg(&regular, "Fig. 4a: plain QP and relaxed bounds", &runs(&both))?,
+        caption: format!(
+            "Fig. 4a: plain CBF-CLF-QP to (40, 35): {}; with the control box dropped: {}",
+            plain.summary(),
+            relaxed.summary()
+        ),
+        svg: runs_map_svg(
+            &regular,
+            "Fig. 4a: plain QP and relaxed bounds",
+            &runs(&both),
+        )?,
     });
     figures.push(Figure {
         stem: "fig4b_controls_relaxed".into(),
@@ -289,15 +337,29 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
 
     // Table I and Figs. 5-6, with the paper's features and with the polar ones.
     let (reg_study, reg_trained, reg_setting) = run_study(&regular, None, opts, progress)?;
-    let (polar_study, polar_trained, polar_setting) = run_study(&regular, Some(FeatureMap::Polar), opts, progress)?;
+    let (polar_study, polar_trained, polar_setting) =
+        run_study(&regular, Some(FeatureMap::Polar), opts, progress)?;
     for (trained, setting, stem, what) in [
-        (&reg_trained, &reg_setting, "fig5_training_regular", "paper features"),
-        (&polar_trained, &polar_setting, "fig5_training_regular_polar", "polar features"),
+        (
+            &reg_trained,
+            &reg_setting,
+            "fig5_training_regular",
+            "paper features",
+        ),
+        (
+            &polar_trained,
+            &polar_setting,
+            "fig5_training_regular_polar",
+            "polar features",
+        ),
     ] {
         let it = trained.samples.len().min(3).saturating_sub(1);
         figures.push(Figure {
             stem: stem.into(),
-            caption: format!("Fig. 5 ({what}): robot-regular training samples of iteration {} in the x-y plane", it + 1),
+            caption: format!(
+                "Fig. 5 ({what}): robot-regular training samples of iteration {} in the x-y plane",
+                it + 1
+            ),
             svg: training_scatter_svg(
                 &format!("Fig. 5: regular obstacle, {what}, iteration {}", it + 1),
                 setting.reference,
@@ -312,24 +374,49 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
     progress("Fig. 6: destinations a-h");
     let first = closed_loop(
         &regular,
-        &[("plain", &[]), ("learned", &reg_constraint), ("learned (polar)", &polar_constraint)],
+        &[
+            ("plain", &[]),
+            ("learned", &reg_constraint),
+            ("learned (polar)", &polar_constraint),
+        ],
         opts,
         &mut outcomes,
     )?;
     for (runs_of, stem, title) in [
-        (&first[0], "fig6_destinations_plain", "plain CBF-CLF-QP (runs stop at the first infeasible QP)"),
-        (&first[1], "fig6a_destinations_learned", "learned constraint, paper features"),
-        (&first[2], "fig6a_destinations_learned_polar", "learned constraint, polar features"),
+        (
+            &first[0],
+            "fig6_destinations_plain",
+            "plain CBF-CLF-QP (runs stop at the first infeasible QP)",
+        ),
+        (
+            &first[1],
+            "fig6a_destinations_learned",
+            "learned constraint, paper features",
+        ),
+        (
+            &first[2],
+            "fig6a_destinations_learned_polar",
+            "learned constraint, polar features",
+        ),
     ] {
         figures.push(Figure {
             stem: stem.into(),
             caption: format!("Fig. 6a: destinations a-h, {title}"),
-            svg: runs_map_svg(&regular, &format!("Destinations a-h: {title}"), &runs(runs_of))?,
+            svg: runs_map_svg(
+                &regular,
+                &format!("Destinations a-h: {title}"),
+                &runs(runs_of),
+            )?,
         });
         figures.push(Figure {
             stem: format!("{stem}_controls"),
             caption: format!("Fig. 6b-c: u1 and u2 of the eight runs, {title}"),
-            svg: controls_svg(&regular, &format!("Controls: {title}"), &runs(runs_of), false)?,
+            svg: controls_svg(
+                &regular,
+                &format!("Controls: {title}"),
+                &runs(runs_of),
+                false,
+            )?,
         });
     }
 
@@ -338,7 +425,10 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
     let scatter_iter = irr_trained.samples.len().min(3).saturating_sub(1);
     figures.push(Figure {
         stem: "fig5_training_irregular".into(),
-        caption: format!("Irregular twin of Fig. 5: iteration {} samples", scatter_iter + 1),
+        caption: format!(
+            "Irregular twin of Fig. 5: iteration {} samples",
+            scatter_iter + 1
+        ),
         svg: training_scatter_svg(
             &format!("Irregular obstacle, iteration {}", scatter_iter + 1),
             irr_setting.reference,
@@ -349,7 +439,12 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
     });
     let irr_constraint = constraint_of(&irregular, &irr_trained, irr_setting.features)?;
     progress("Fig. 7: irregular cases");
-    let first = closed_loop(&irregular, &[("plain", &[]), ("learned", &irr_constraint)], opts, &mut outcomes)?;
+    let first = closed_loop(
+        &irregular,
+        &[("plain", &[]), ("learned", &irr_constraint)],
+        opts,
+        &mut outcomes,
+    )?;
     let mut fig7 = Vec::new();
     for ((name, p), (_, l)) in first[0].iter().zip(&first[1]) {
         fig7.push((format!("case {name} plain"), p.clone()));
@@ -375,7 +470,11 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &dyn Fn(&str)) -> Result<Rep
     Ok(reproduction)
 }
 
-fn constraint_of(scenario: &Scenario, trained: &Trained, features: crate::controller::FeatureMap) -> Result<Vec<TypeConstraint>, ReportError> {
+fn constraint_of(
+    scenario: &Scenario,
+    trained: &Trained,
+    features: crate::controller::FeatureMap,
+) -> Result<Vec<TypeConstraint>, ReportError> {
     let type_index = scenario
         .training
         .as_ref()
@@ -406,14 +505,18 @@ fn comparison_rows(study: &Study, paper: &PaperTable) -> Vec<[String; 9]> {
         let o = study.table.get(i);
         rows.push([
             (i + 1).to_string(),
-            p.map(|p| format!("{:.4}", p.0)).unwrap_or_else(|| "-".into()),
-            o.map(|o| format!("{:.4}", o.infeasibility_rate)).unwrap_or_else(|| "-".into()),
-            p.map(|p| format!("{:.4}", p.1)).unwrap_or_else(|| "-".into()),
+            p.map(|p| format!("{:.4}", p.0))
+                .unwrap_or_else(|| "-".into()),
+            o.map(|o| format!("{:.4}", o.infeasibility_rate))
+                .unwrap_or_else(|| "-".into()),
+            p.map(|p| format!("{:.4}", p.1))
+                .unwrap_or_else(|| "-".into()),
             o.map(|o| fmt_opt(o.accuracy)).unwrap_or_else(|| "-".into()),
             p.map(|p| p.2.to_owned()).unwrap_or_else(|| "-".into()),
             o.map(|o| o.train.to_string()).unwrap_or_else(|| "-".into()),
             p.map(|p| p.3.to_owned()).unwrap_or_else(|| "-".into()),
-            o.map(|o| format!("{} ({})", o.accuracy_samples, o.sampled)).unwrap_or_else(|| "-".into()),
+            o.map(|o| format!("{} ({})", o.accuracy_samples, o.sampled))
+                .unwrap_or_else(|| "-".into()),
         ]);
     }
     let e = &study.evaluation;
@@ -455,7 +558,9 @@ const TABLE_HEADER: [&str; 9] = [
 ];
 
 fn html_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn html_table(header: &[&str], rows: &[Vec<String>]) -> String {
@@ -476,7 +581,11 @@ fn html_table(header: &[&str], rows: &[Vec<String>]) -> String {
 }
 
 fn md_table(header: &[&str], rows: &[Vec<String>]) -> String {
-    let mut s = format!("| {} |\n|{}\n", header.join(" | "), "---|".repeat(header.len()));
+    let mut s = format!(
+        "| {} |\n|{}\n",
+        header.join(" | "),
+        "---|".repeat(header.len())
+    );
     for r in rows {
         let _ = writeln!(s, "| {} |", r.join(" | "));
     }
@@ -491,7 +600,11 @@ fn csv_table(header: &[&str], rows: &[Vec<String>]) -> String {
             c.to_owned()
         }
     };
-    let mut s = header.iter().map(|h| quote(h)).collect::<Vec<_>>().join(",");
+    let mut s = header
+        .iter()
+        .map(|h| quote(h))
+        .collect::<Vec<_>>()
+        .join(",");
     s.push('\n');
     for r in rows {
         s.push_str(&r.iter().map(|c| quote(c)).collect::<Vec<_>>().join(","));
@@ -511,13 +624,18 @@ fn outcome_summary(outcomes: &[Outcome]) -> Vec<Vec<String>> {
     }
     keys.iter()
         .map(|(sc, ctl)| {
-            let sel: Vec<&Outcome> = outcomes.iter().filter(|o| &o.scenario == sc && &o.controller == ctl).collect();
+            let sel: Vec<&Outcome> = outcomes
+                .iter()
+                .filter(|o| &o.scenario == sc && &o.controller == ctl)
+                .collect();
             let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
             let collisions = sel.iter().filter(|o| o.min_clearance < 0.0).count();
             let arrived = sel.iter().filter(|o| o.arrival_time.is_some()).count();
             let success = sel
                 .iter()
-                .filter(|o| o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some())
+                .filter(|o| {
+                    o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()
+                })
                 .count();
             vec![
                 sc.clone(),
@@ -532,8 +650,25 @@ fn outcome_summary(outcomes: &[Outcome]) -> Vec<Vec<String>> {
         .collect()
 }
 
-const SUMMARY_HEADER: [&str; 7] = ["scenario", "controller", "runs", "infeasible QP", "collisions", "arrived", "all three ok"];
-const OUTCOME_HEADER: [&str; 8] = ["scenario", "controller", "case", "sensor seed", "infeasible at [s]", "min clearance [m]", "arrival [s]", "final distance [m]"];
+const SUMMARY_HEADER: [&str; 7] = [
+    "scenario",
+    "controller",
+    "runs",
+    "infeasible QP",
+    "collisions",
+    "arrived",
+    "all three ok",
+];
+const OUTCOME_HEADER: [&str; 8] = [
+    "scenario",
+    "controller",
+    "case",
+    "sensor seed",
+    "infeasible at [s]",
+    "min clearance [m]",
+    "arrival [s]",
+    "final distance [m]",
+];
 
 fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
     outcomes
@@ -544,9 +679,13 @@ fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
                 o.controller.clone(),
                 o.case.clone(),
                 o.seed.to_string(),
-                o.infeasible_at.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into()),
+                o.infeasible_at
+                    .map(|t| format!("{t:.1}"))
+                    .unwrap_or_else(|| "-".into()),
                 format!("{:.3}", o.min_clearance),
-                o.arrival_time.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into()),
+                o.arrival_time
+                    .map(|t| format!("{t:.1}"))
+                    .unwrap_or_else(|| "-".into()),
                 format!("{:.3}", o.final_distance),
             ]
         })
@@ -572,40 +711,95 @@ fn coverage_line(study: &Study) -> String {
 }
 
 fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
-    let t1: Vec<Vec<String>> = comparison_rows(&r.regular, &PAPER_TABLE_I).into_iter().map(Vec::from).collect();
-    let t1p: Vec<Vec<String>> = comparison_rows(&r.regular_polar, &PAPER_TABLE_I).into_iter().map(Vec::from).collect();
-    let t2: Vec<Vec<String>> = comparison_rows(&r.irregular, &PAPER_TABLE_II).into_iter().map(Vec::from).collect();
+    let t1: Vec<Vec<String>> = comparison_rows(&r.regular, &PAPER_TABLE_I)
+        .into_iter()
+        .map(Vec::from)
+        .collect();
+    let t1p: Vec<Vec<String>> = comparison_rows(&r.regular_polar, &PAPER_TABLE_I)
+        .into_iter()
+        .map(Vec::from)
+        .collect();
+    let t2: Vec<Vec<String>> = comparison_rows(&r.irregular, &PAPER_TABLE_II)
+        .into_iter()
+        .map(Vec::from)
+        .collect();
     let summary = outcome_summary(&r.outcomes);
     let detail = outcome_rows(&r.outcomes);
-    write_atomic(&out.join("table1.csv"), csv_table(&TABLE_HEADER, &t1).as_bytes())?;
-    write_atomic(&out.join("table1_polar.csv"), csv_table(&TABLE_HEADER, &t1p).as_bytes())?;
-    write_atomic(&out.join("table2.csv"), csv_table(&TABLE_HEADER, &t2).as_bytes())?;
-    write_atomic(&out.join("closed_loop.csv"), csv_table(&OUTCOME_HEADER, &detail).as_bytes())?;
-    write_atomic(&out.join("results.json"), serde_json::to_string_pretty(r)?.as_bytes())?;
+    write_atomic(
+        &out.join("table1.csv"),
+        csv_table(&TABLE_HEADER, &t1).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("table1_polar.csv"),
+        csv_table(&TABLE_HEADER, &t1p).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("table2.csv"),
+        csv_table(&TABLE_HEADER, &t2).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("closed_loop.csv"),
+        csv_table(&OUTCOME_HEADER, &detail).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("results.json"),
+        serde_json::to_string_pretty(r)?.as_bytes(),
+    )?;
     for f in figures {
         write_atomic(&out.join(format!("{}.svg", f.stem)), f.svg.as_bytes())?;
     }
-    let mode = if r.quick { "quick (sample counts / 10)" } else { "full (the paper's sample counts)" };
+    let mode = if r.quick {
+        "quick (sample counts / 10)"
+    } else {
+        "full (the paper's sample counts)"
+    };
     let settings = format!(
         "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults)",
         r.seed,
-        r.outcomes.iter().map(|o| o.seed).fold(Vec::new(), |mut v, s| {
-            if !v.contains(&s) {
-                v.push(s);
-            }
-            v
-        }),
+        r.outcomes
+            .iter()
+            .map(|o| o.seed)
+            .fold(Vec::new(), |mut v, s| {
+                if !v.contains(&s) {
+                    v.push(s);
+                }
+                v
+            }),
         r.seconds
     );
     // Markdown.
     let mut md = String::from("# feasible: reproduction of Xiao, Cassandras, Belta\n\n");
     let _ = writeln!(md, "Settings: {settings}.\n");
-    let _ = writeln!(md, "## Table I (regular obstacle, horizon 1)\n\n{}", md_table(&TABLE_HEADER, &t1));
-    let _ = writeln!(md, "```\n{}```\n", format_table(&r.regular.table, &r.regular.evaluation));
-    let _ = writeln!(md, "## Table I with polar features (ours: d, cos phi, sin phi, v)\n\n{}", md_table(&TABLE_HEADER, &t1p));
-    let _ = writeln!(md, "```\n{}```\n", format_table(&r.regular_polar.table, &r.regular_polar.evaluation));
-    let _ = writeln!(md, "## Table II (irregular obstacle, horizon 60)\n\n{}", md_table(&TABLE_HEADER, &t2));
-    let _ = writeln!(md, "```\n{}```\n", format_table(&r.irregular.table, &r.irregular.evaluation));
+    let _ = writeln!(
+        md,
+        "## Table I (regular obstacle, horizon 1)\n\n{}",
+        md_table(&TABLE_HEADER, &t1)
+    );
+    let _ = writeln!(
+        md,
+        "```\n{}```\n",
+        format_table(&r.regular.table, &r.regular.evaluation)
+    );
+    let _ = writeln!(
+        md,
+        "## Table I with polar features (ours: d, cos phi, sin phi, v)\n\n{}",
+        md_table(&TABLE_HEADER, &t1p)
+    );
+    let _ = writeln!(
+        md,
+        "```\n{}```\n",
+        format_table(&r.regular_polar.table, &r.regular_polar.evaluation)
+    );
+    let _ = writeln!(
+        md,
+        "## Table II (irregular obstacle, horizon 60)\n\n{}",
+        md_table(&TABLE_HEADER, &t2)
+    );
+    let _ = writeln!(
+        md,
+        "```\n{}```\n",
+        format_table(&r.irregular.table, &r.irregular.evaluation)
+    );
     let _ = writeln!(
         md,
         "## Extra metrics\n\n- {}\n- {} (polar)\n- {}\n",
@@ -613,7 +807,12 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         coverage_line(&r.regular_polar),
         coverage_line(&r.irregular)
     );
-    let _ = writeln!(md, "## Closed loop\n\n{}\n{}", md_table(&SUMMARY_HEADER, &summary), md_table(&OUTCOME_HEADER, &detail));
+    let _ = writeln!(
+        md,
+        "## Closed loop\n\n{}\n{}",
+        md_table(&SUMMARY_HEADER, &summary),
+        md_table(&OUTCOME_HEADER, &detail)
+    );
     let _ = writeln!(md, "## Figures\n");
     for f in figures {
         let _ = writeln!(md, "- [{}]({}.svg): {}", f.stem, f.stem, f.caption);
@@ -625,13 +824,21 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     );
     h.push_str("<h1>Learning feasibility constraints for CBFs: reproduction</h1>\n");
     let _ = writeln!(h, "<p>{}</p>", html_escape(&settings));
-    let _ = writeln!(h, "<h2 id=\"table1\">Table I: regular obstacle, horizon 1</h2>\n{}", html_table(&TABLE_HEADER, &t1));
+    let _ = writeln!(
+        h,
+        "<h2 id=\"table1\">Table I: regular obstacle, horizon 1</h2>\n{}",
+        html_table(&TABLE_HEADER, &t1)
+    );
     let _ = writeln!(
         h,
         "<h2 id=\"table1-polar\">Table I with polar features (ours: d, cos φ, sin φ, v)</h2>\n{}",
         html_table(&TABLE_HEADER, &t1p)
     );
-    let _ = writeln!(h, "<h2 id=\"table2\">Table II: irregular obstacle, horizon 60</h2>\n{}", html_table(&TABLE_HEADER, &t2));
+    let _ = writeln!(
+        h,
+        "<h2 id=\"table2\">Table II: irregular obstacle, horizon 60</h2>\n{}",
+        html_table(&TABLE_HEADER, &t2)
+    );
     let _ = writeln!(
         h,
         "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{} (polar)</li><li>{}</li></ul>",

@@ -29,7 +29,9 @@ pub const BUILTIN: &[(&str, &str)] = &[
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     /// Neither a built-in name nor a readable file.
-    #[error("unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason})")]
+    #[error(
+        "unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason})"
+    )]
     Unknown {
         /// What was asked for.
         name: String,
@@ -271,7 +273,11 @@ impl Scenario {
             if r[0] <= r[1] {
                 Ok(())
             } else {
-                Err(self.invalid(field, format!("{r:?}"), "an interval [low, high] with low <= high"))
+                Err(self.invalid(
+                    field,
+                    format!("{r:?}"),
+                    "an interval [low, high] with low <= high",
+                ))
             }
         };
         if self.name.trim().is_empty() {
@@ -322,7 +328,11 @@ impl Scenario {
         }
         for (i, t) in self.types.iter().enumerate() {
             if self.types[..i].iter().any(|o| o.name == t.name) {
-                return Err(self.invalid(&format!("types[{i}].name"), &t.name, "a unique type name"));
+                return Err(self.invalid(
+                    &format!("types[{i}].name"),
+                    &t.name,
+                    "a unique type name",
+                ));
             }
             if t.disks.is_empty() {
                 return Err(self.invalid(&format!("types[{i}].disks"), "[]", "at least one disk"));
@@ -343,7 +353,11 @@ impl Scenario {
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             if self.type_index(&o.type_name).is_none() {
-                return Err(self.invalid(&format!("obstacles[{i}].type"), &o.type_name, "the name of a declared type"));
+                return Err(self.invalid(
+                    &format!("obstacles[{i}].type"),
+                    &o.type_name,
+                    "the name of a declared type",
+                ));
             }
             finite(&format!("obstacles[{i}].at[0]"), o.at[0])?;
             finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
@@ -359,7 +373,11 @@ impl Scenario {
         }
         if let Some(t) = &self.training {
             if self.type_index(&t.type_name).is_none() {
-                return Err(self.invalid("training.type", &t.type_name, "the name of a declared type"));
+                return Err(self.invalid(
+                    "training.type",
+                    &t.type_name,
+                    "the name of a declared type",
+                ));
             }
             finite("training.at[0]", t.at[0])?;
             finite("training.at[1]", t.at[1])?;
@@ -377,7 +395,8 @@ impl Scenario {
                 finite("training.destination[1]", d[1])?;
             }
             if let Some(l) = &t.learning {
-                l.validate().map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
+                l.validate()
+                    .map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
             }
         }
         Ok(())
@@ -462,7 +481,10 @@ mod tests {
     #[test]
     fn documented_defaults_match_spec() {
         let g = Gains::default();
-        assert_eq!((g.p1, g.p2, g.pv, g.clf_eps, g.slow_radius, g.p_h), (2.0, 0.5, 1.0, 10.0, 10.0, 1.0));
+        assert_eq!(
+            (g.p1, g.p2, g.pv, g.clf_eps, g.slow_radius, g.p_h),
+            (2.0, 0.5, 1.0, 10.0, 10.0, 1.0)
+        );
         let l = RobotLimits::default();
         assert_eq!((l.u1_max, l.u2_max, l.v_min, l.v_max), (0.2, 0.5, 0.0, 2.0));
     }
@@ -473,14 +495,24 @@ mod tests {
         let cases = [
             ("dt = 0.1", "dt = -0.1", "`dt`"),
             ("u1_max = 0.2 ", "u1_max = nan ", "limits.u1_max"),
-            ("radius = 7.0 }]", "radius = 0.0 }]", "types[0].disks[0].radius"),
+            (
+                "radius = 7.0 }]",
+                "radius = 0.0 }]",
+                "types[0].disks[0].radius",
+            ),
             ("v_min = 0.0", "v_min = 3.0", "limits.v_min"),
-            ("type = \"circle\"\nat = [32.0", "type = \"square\"\nat = [32.0", "obstacles[0].type"),
+            (
+                "type = \"circle\"\nat = [32.0",
+                "type = \"square\"\nat = [32.0",
+                "obstacles[0].type",
+            ),
         ];
         for (from, to, field) in cases {
             assert!(base.contains(from), "{from}");
             let text = base.replacen(from, to, 1);
-            let err = Scenario::from_toml(&text, "x.toml").unwrap_err().to_string();
+            let err = Scenario::from_toml(&text, "x.toml")
+                .unwrap_err()
+                .to_string();
             assert!(err.contains(field), "{err}");
         }
         let err = Scenario::from_toml(&format!("{base}\nbogus = 1\n"), "x.toml").unwrap_err();

@@ -21,7 +21,13 @@ fn point_segment_distance(c: [f64; 2], p: [f64; 2], q: [f64; 2]) -> f64 {
 
 /// Distance from `c` to the closed sector with apex `p`, axis `heading`,
 /// half-angle `half_angle` (at most π) and radius `range` (0 inside).
-pub fn distance_to_sector(c: [f64; 2], p: [f64; 2], heading: f64, half_angle: f64, range: f64) -> f64 {
+pub fn distance_to_sector(
+    c: [f64; 2],
+    p: [f64; 2],
+    heading: f64,
+    half_angle: f64,
+    range: f64,
+) -> f64 {
     let (dx, dy) = (c[0] - p[0], c[1] - p[1]);
     let dist = dx.hypot(dy);
     let bearing = crate::barrier::wrap_angle(dy.atan2(dx) - heading);
@@ -36,7 +42,14 @@ pub fn distance_to_sector(c: [f64; 2], p: [f64; 2], heading: f64, half_angle: f6
 }
 
 /// Does the disk (centre `c`, radius `rho`) meet the sensor sector?
-pub fn disk_in_sector(c: [f64; 2], rho: f64, p: [f64; 2], heading: f64, half_angle: f64, range: f64) -> bool {
+pub fn disk_in_sector(
+    c: [f64; 2],
+    rho: f64,
+    p: [f64; 2],
+    heading: f64,
+    half_angle: f64,
+    range: f64,
+) -> bool {
     distance_to_sector(c, p, heading, half_angle, range) <= rho
 }
 
@@ -75,7 +88,14 @@ mod tests {
 
     #[test]
     fn behind_is_not_seen() {
-        assert!(!disk_in_sector([-10.0, 0.0], 6.0, [0.0, 0.0], 0.0, 1.0, 7.0));
+        assert!(!disk_in_sector(
+            [-10.0, 0.0],
+            6.0,
+            [0.0, 0.0],
+            0.0,
+            1.0,
+            7.0
+        ));
         assert!(disk_in_sector([12.0, 0.0], 6.0, [0.0, 0.0], 0.0, 1.0, 7.0));
         assert!(!disk_in_sector([13.5, 0.0], 6.0, [0.0, 0.0], 0.0, 1.0, 7.0));
     }

@@ -134,7 +134,8 @@ pub fn simulate(
         .collect();
     let max_rows = disks_of.iter().map(Vec::len).sum::<usize>()
         + n_obs * constraints.iter().map(|c| c.surfaces.len()).sum::<usize>();
-    let mut controller = RobotController::new(scenario.controller_settings(spec.relax_bounds), max_rows);
+    let mut controller =
+        RobotController::new(scenario.controller_settings(spec.relax_bounds), max_rows);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let sensor = scenario.sensor;
     let mut sensed = vec![false; n_obs];
@@ -145,7 +146,8 @@ pub fn simulate(
     let mut arrival_time = None;
     let mut infeasible_at = None;
     let mut active_disks = Vec::new();
-    let dist_to_dest = |s: &RobotState| (s[0] - spec.destination[0]).hypot(s[1] - spec.destination[1]);
+    let dist_to_dest =
+        |s: &RobotState| (s[0] - spec.destination[0]).hypot(s[1] - spec.destination[1]);
     for k in 0..=steps_total {
         let t = k as f64 * scenario.dt;
         if !state.iter().all(|v| v.is_finite()) {
@@ -227,7 +229,10 @@ pub fn simulate(
             }
         }
     }
-    let final_distance = steps.last().map(|s| dist_to_dest(&s.state)).unwrap_or(f64::NAN);
+    let final_distance = steps
+        .last()
+        .map(|s| dist_to_dest(&s.state))
+        .unwrap_or(f64::NAN);
     Ok(Trajectory {
         steps,
         infeasible_at,

@@ -403,7 +403,11 @@ impl QuadraticForm {
     /// # Panics
     /// If `z.len() != d`.
     pub fn gradient(&self, z: &[f64]) -> Vec<f64> {
-        assert_eq!(z.len(), self.dim(), "QuadraticForm::gradient: wrong dimension");
+        assert_eq!(
+            z.len(),
+            self.dim(),
+            "QuadraticForm::gradient: wrong dimension"
+        );
         self.q_mat
             .iter()
             .zip(&self.q_vec)
@@ -450,7 +454,11 @@ impl SvmModel {
     /// # Panics
     /// If `z.len() != d`.
     pub fn kernel_decision(&self, z: &[f64]) -> f64 {
-        assert_eq!(z.len(), self.d, "SvmModel::kernel_decision: wrong dimension");
+        assert_eq!(
+            z.len(),
+            self.d,
+            "SvmModel::kernel_decision: wrong dimension"
+        );
         self.support_vectors
             .iter()
             .zip(&self.dual_coef)
@@ -872,7 +880,11 @@ impl<'a> DualSolver<'a> {
     }
 
     fn signed_alpha(&self) -> Vec<f64> {
-        self.a.iter().zip(&self.data.y).map(|(a, y)| a * y).collect()
+        self.a
+            .iter()
+            .zip(&self.data.y)
+            .map(|(a, y)| a * y)
+            .collect()
     }
 
     /// `(max_{I_up ∩ S} β, min_{I_low ∩ S} β)` with the global `β`.
@@ -994,8 +1006,16 @@ impl<'a> DualSolver<'a> {
                 return StopReason::Converged;
             }
             // Step y_i a_i += t, y_j a_j −= t, clipped to the box.
-            let lim_i = if s.y[i] > 0.0 { s.cap[i] - s.a[i] } else { s.a[i] };
-            let lim_j = if s.y[j] > 0.0 { s.a[j] } else { s.cap[j] - s.a[j] };
+            let lim_i = if s.y[i] > 0.0 {
+                s.cap[i] - s.a[i]
+            } else {
+                s.a[i]
+            };
+            let lim_j = if s.y[j] > 0.0 {
+                s.a[j]
+            } else {
+                s.cap[j] - s.a[j]
+            };
             let t = ((gmax - s.beta[j]) / eta_j).min(lim_i).min(lim_j);
             let (old_i, old_j) = (s.a[i], s.a[j]);
             s.a[i] = if t >= lim_i {
@@ -1088,8 +1108,14 @@ impl<'a> DualSolver<'a> {
                 dual_coef.push(a * data.y[i]);
             }
         }
-        let quadratic =
-            QuadraticForm::from_expansion(d, params.k1, params.k2, &support_vectors, &dual_coef, b0);
+        let quadratic = QuadraticForm::from_expansion(
+            d,
+            params.k1,
+            params.k2,
+            &support_vectors,
+            &dual_coef,
+            b0,
+        );
         SvmModel {
             d,
             k1: params.k1,

@@ -183,7 +183,13 @@ mod tests {
     #[test]
     fn exact_step_matches_rk4_on_fine_grid() {
         let s = [1.0, -2.0, 0.7, 1.3];
-        for u in [[0.2, -0.5], [1e-9, 0.3], [-3.0, 0.1], [0.0, 0.0], [5.0, 2.0]] {
+        for u in [
+            [0.2, -0.5],
+            [1e-9, 0.3],
+            [-3.0, 0.1],
+            [0.0, 0.0],
+            [5.0, 2.0],
+        ] {
             let exact = unicycle_exact_step(&s, &u, 0.1);
             let mut x = s.to_vec();
             let mut next = vec![0.0; 4];
@@ -222,10 +228,11 @@ mod tests {
     fn both_branches_agree_at_threshold() {
         let s = [0.0, 0.0, -1.1, 1.7];
         let u1 = QUADRATURE_TURN_THRESHOLD / 0.1;
+        // The two inputs differ by 1e-12 relative, so the outputs may by ~1e-12.
         let a = unicycle_exact_step(&s, &[u1 * (1.0 + 1e-12), 0.4], 0.1);
         let b = unicycle_exact_step(&s, &[u1 * (1.0 - 1e-12), 0.4], 0.1);
         for i in 0..4 {
-            assert!((a[i] - b[i]).abs() < 1e-13);
+            assert!((a[i] - b[i]).abs() < 1e-11, "{i}: {} vs {}", a[i], b[i]);
         }
     }
 }

@@ -5,7 +5,10 @@ use feasible::system::unicycle_exact_step;
 fn read(name: &str) -> Vec<Vec<String>> {
     let path = format!("{}/tests/data/{name}", env!("CARGO_MANIFEST_DIR"));
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    text.lines().skip(1).map(|l| l.split(',').map(str::to_owned).collect()).collect()
+    text.lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_owned).collect())
+        .collect()
 }
 
 fn f(s: &str) -> f64 {
@@ -41,19 +44,27 @@ fn regular_qp_optima_match_vectors() {
         let disks: Vec<ActiveDisk> = r[4]
             .split(';')
             .filter(|t| !t.is_empty())
-            .map(|t| ActiveDisk { center: centres[t.parse::<usize>().unwrap()], radius: 7.0 })
+            .map(|t| ActiveDisk {
+                center: centres[t.parse::<usize>().unwrap()],
+                radius: 7.0,
+            })
             .collect();
         let dest = [f(&r[5]), f(&r[6])];
         let out = ctl.solve(&s, dest, &disks, &[]).unwrap();
         match (r[7].as_str(), out) {
             ("ok", QpOutcome::Feasible { u, .. }) => {
-                worst = worst.max((u[0] - f(&r[8])).abs()).max((u[1] - f(&r[9])).abs());
+                worst = worst
+                    .max((u[0] - f(&r[8])).abs())
+                    .max((u[1] - f(&r[9])).abs());
             }
             ("infeasible", QpOutcome::Infeasible) => {}
             _ => mismatched.push(k),
         }
     }
-    assert!(mismatched.is_empty(), "verdicts differ on rows {mismatched:?}");
+    assert!(
+        mismatched.is_empty(),
+        "verdicts differ on rows {mismatched:?}"
+    );
     assert!(worst < 1e-7, "worst optimum difference {worst:e}");
 }
 
@@ -61,7 +72,10 @@ fn check_labels(scenario: &str, file: &str, horizon: usize) -> (usize, Vec<(usiz
     let scenario = feasible::scenario::Scenario::load(scenario).unwrap();
     let setting = feasible::label::LabelSetting::from_scenario(&scenario, Some(horizon)).unwrap();
     let rows = read(file);
-    let states: Vec<[f64; 4]> = rows.iter().map(|r| [f(&r[0]), f(&r[1]), f(&r[2]), f(&r[3])]).collect();
+    let states: Vec<[f64; 4]> = rows
+        .iter()
+        .map(|r| [f(&r[0]), f(&r[1]), f(&r[2]), f(&r[3])])
+        .collect();
     let labels = setting.label_all(&states).unwrap();
     let mut diffs = Vec::new();
     for (k, (r, l)) in rows.iter().zip(&labels).enumerate() {
@@ -77,12 +91,22 @@ fn check_labels(scenario: &str, file: &str, horizon: usize) -> (usize, Vec<(usiz
 fn regular_horizon_one_labels_match_vectors() {
     let (n, diffs) = check_labels("robot-regular", "regular_h1_labels.csv", 1);
     assert_eq!(n, 5000);
-    assert!(diffs.is_empty(), "{} of {n} labels differ: {:?}", diffs.len(), &diffs[..diffs.len().min(20)]);
+    assert!(
+        diffs.is_empty(),
+        "{} of {n} labels differ: {:?}",
+        diffs.len(),
+        &diffs[..diffs.len().min(20)]
+    );
 }
 
 #[test]
 fn irregular_horizon_sixty_labels_match_vectors() {
     let (n, diffs) = check_labels("robot-irregular", "irregular_h60_labels.csv", 60);
     assert_eq!(n, 400);
-    assert!(diffs.is_empty(), "{} of {n} labels differ: {:?}", diffs.len(), &diffs[..diffs.len().min(20)]);
+    assert!(
+        diffs.is_empty(),
+        "{} of {n} labels differ: {:?}",
+        diffs.len(),
+        &diffs[..diffs.len().min(20)]
+    );
 }

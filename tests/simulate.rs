@@ -1,0 +1,69 @@
+//! Closed-loop behaviour of the shipped scenarios (paper Fig. 4).
+use feasible::barrier::{circle_row, speed_rows};
+use feasible::lp2d::box_lp_feasible;
+use feasible::scenario::Scenario;
+use feasible::sim::{RunSpec, simulate, trajectory_csv};
+
+fn spec(s: &Scenario, relax: bool) -> RunSpec {
+    RunSpec {
+        start: s.start,
+        destination: s.destination,
+        seed: 0,
+        relax_bounds: relax,
+    }
+}
+
+/// Fig. 4a: the plain QP goes infeasible near obstacle A before reaching (40, 35).
+#[test]
+fn plain_qp_goes_infeasible_near_obstacle_a() {
+    let s = Scenario::load("robot-regular").unwrap();
+    let t = simulate(&s, &[], &spec(&s, false)).unwrap();
+    let at = t.infeasible_at.expect("the plain QP should go infeasible");
+    assert!(at < s.t_f);
+    let last = t.steps.last().unwrap();
+    let a = s.obstacles[0].at;
+    let dist_a = (last.state[0] - a[0]).hypot(last.state[1] - a[1]);
+    assert!(dist_a < 7.0 + 7.5, "{dist_a}");
+    assert!(last.active.contains(&0));
+    // A's row alone (with the speed rows) already has no solution in the box:
+    // A is the obstacle that makes the QP infeasible (checked by the exact 2-D LP).
+    let lim = s.limits;
+    let row_a = circle_row(&last.state, a, 7.0, s.gains.p1, s.gains.p2)
+        .unwrap()
+        .row;
+    let mut rows = speed_rows(last.state[3], lim.v_min, lim.v_max, s.gains.pv).to_vec();
+    assert!(box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-9));
+    rows.push(row_a);
+    assert!(!box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-9));
+    assert!(t.arrival_time.is_none() && t.final_distance > 1.0);
+    let csv = trajectory_csv(&t);
+    assert!(csv.starts_with("t,x,y,theta,v,u1,u2,status,active\n"));
+    let last_line = csv.lines().last().unwrap();
+    assert!(last_line.contains(",,,infeasible,"), "{last_line}");
+}
+
+/// Fig. 4b: with the control box dropped the run goes to the end.
+#[test]
+fn relaxed_bounds_run_to_the_end() {
+    let s = Scenario::load("robot-regular").unwrap();
+    let t = simulate(&s, &[], &spec(&s, true)).unwrap();
+    assert!(t.infeasible_at.is_none());
+    assert!((t.steps.last().unwrap().t - s.t_f).abs() < 1e-9);
+    assert!(t.min_clearance >= 0.0);
+    assert!(t.arrival_time.is_some());
+    // The controls exceed the box somewhere: that is why the bounded QP fails.
+    assert!(
+        t.steps
+            .iter()
+            .filter_map(|st| st.control)
+            .any(|u| u[0].abs() > 0.2 + 1e-9 || u[1].abs() > 0.5 + 1e-9)
+    );
+}
+
+#[test]
+fn same_seed_same_bytes() {
+    let s = Scenario::load("robot-regular").unwrap();
+    let a = trajectory_csv(&simulate(&s, &[], &spec(&s, true)).unwrap());
+    let b = trajectory_csv(&simulate(&s, &[], &spec(&s, true)).unwrap());
+    assert_eq!(a, b);
+}
