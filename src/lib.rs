@@ -1,6 +1,7 @@
 //! feasible
 pub mod barrier;
 pub mod controller;
+pub mod driving;
 pub mod figures;
 pub mod hocbf;
 pub mod io;
