@@ -339,6 +339,8 @@ pub struct LaneChange {
     pub passing_lane: usize,
     /// Lead after which the ego returns to its lane.
     pub pass_margin: f64,
+    /// The ego wants the passing lane only once it is at most this far behind.
+    pub trigger_gap: f64,
     /// Heading reference gain (rad per m).
     pub k_lat: f64,
     /// Heading reference clamp (rad).
@@ -564,6 +566,7 @@ impl DrivingScenario {
             return Err(bad("lane_change.passing_lane", lc.passing_lane.to_string(), "a lane index below road.lanes, not the ego lane"));
         }
         finite("lane_change.pass_margin", &[lc.pass_margin])?;
+        positive("lane_change.trigger_gap", lc.trigger_gap)?;
         positive("lane_change.k_lat", lc.k_lat)?;
         positive("lane_change.theta_max", lc.theta_max)?;
         if lc.theta_max >= std::f64::consts::FRAC_PI_2 {
@@ -777,7 +780,8 @@ impl DrivingController {
     /// Target lane centre for the ego at `s` with the other car at `o` (lane-change logic).
     pub fn target_lane_y(&self, s: &RobotState, o: &ObstacleState) -> f64 {
         let lc = &self.scenario.lane_change;
-        let lane = if s[0] - o.p[0] < lc.pass_margin {
+        let gap = s[0] - o.p[0];
+        let lane = if gap >= -lc.trigger_gap && gap < lc.pass_margin {
             lc.passing_lane
         } else {
             lc.ego_lane
