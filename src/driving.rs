@@ -1227,6 +1227,14 @@ pub fn label_situation(
     Ok(DriveLabel::Feasible)
 }
 
+/// Fisher–Yates shuffle.
+fn shuffle<T, R: Rng>(v: &mut [T], rng: &mut R) {
+    for i in (1..v.len()).rev() {
+        let j = rng.random_range(0..=i);
+        v.swap(i, j);
+    }
+}
+
 fn uniform<R: Rng>(rng: &mut R, r: [f64; 2]) -> f64 {
     if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] }
 }
@@ -1351,6 +1359,8 @@ pub fn train_overtaking(
     let mut h: Option<Quadratic5> = None;
     let mut table = Vec::new();
     let mut negatives: Vec<Situation> = Vec::new();
+    // The surface with the lowest measured rate (rate of iteration k+1 belongs to H_k).
+    let mut best: Option<(f64, Quadratic5)> = None;
     for k in 0..t.max_iterations {
         let c = t.counts(k);
         progress(&format!("iteration {}: labelling {} states", k + 1, c.rate_samples));
@@ -1358,6 +1368,11 @@ pub fn train_overtaking(
         let labels = label_all(sc, &zs, h.as_ref())?;
         let (adm, inf) = counts(&labels);
         let rate = measured(inf, adm).value;
+        if let Some(hk) = &h
+            && best.as_ref().is_none_or(|(r, _)| rate < *r)
+        {
+            best = Some((rate, hk.clone()));
+        }
         let mut row = IterationRow {
             iteration: k + 1,
             infeasibility_rate: rate,
@@ -1387,9 +1402,15 @@ pub fn train_overtaking(
             pool.extend(negatives.iter().map(|z| (*z, -1)));
         }
         negatives.append(&mut new_negatives);
-        // Class-balanced split, in sample order.
-        let pos: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == 1).collect();
-        let neg: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == -1).collect();
+        // Class-balanced split after a seeded shuffle, so that the infeasible
+        // states of earlier iterations are represented (in sample order they
+        // would come last and never be drawn), which keeps the new surface
+        // from re-admitting regions the earlier rows had excluded.
+        let mut rng = ChaCha8Rng::seed_from_u64(seed_for(seed, k, 99));
+        let mut pos: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == 1).collect();
+        let mut neg: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == -1).collect();
+        shuffle(&mut pos, &mut rng);
+        shuffle(&mut neg, &mut rng);
         let per_class = needed.min(pos.len()).min(neg.len());
         let train_per = ((per_class as f64) * c.train as f64 / (c.train + c.accuracy) as f64).round() as usize;
         let train_per = train_per.clamp(1.min(per_class), per_class);
@@ -1415,7 +1436,8 @@ pub fn train_overtaking(
         table.push(row);
         h = Some(Quadratic5::from_form(model.quadratic())?);
     }
-    let surface = h.ok_or_else(|| DrivingError::Invalid {
+    // A surface fitted in the last iteration has no measured rate; keep the best measured one.
+    let surface = best.map(|b| b.1).or(h).ok_or_else(|| DrivingError::Invalid {
         source_name: sc.source_name.clone(),
         field: "training".into(),
         value: "no infeasible states found".into(),
