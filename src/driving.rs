@@ -492,7 +492,11 @@ impl DrivingScenario {
             if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
                 Ok(())
             } else {
-                Err(bad(field, format!("{r:?}"), "[lo, hi] with lo <= hi, finite"))
+                Err(bad(
+                    field,
+                    format!("{r:?}"),
+                    "[lo, hi] with lo <= hi, finite",
+                ))
             }
         };
         positive("dt", self.dt)?;
@@ -502,7 +506,11 @@ impl DrivingScenario {
         }
         for (i, &t) in self.snapshots.iter().enumerate() {
             if !(t.is_finite() && (0.0..=self.t_f).contains(&t)) {
-                return Err(bad(&format!("snapshots[{i}]"), t.to_string(), "a time in [0, t_f]"));
+                return Err(bad(
+                    &format!("snapshots[{i}]"),
+                    t.to_string(),
+                    "a time in [0, t_f]",
+                ));
             }
         }
         let r = &self.road;
@@ -513,12 +521,20 @@ impl DrivingScenario {
         finite("road.right_edge", &[r.right_edge])?;
         positive("road.ego_half_width", r.ego_half_width)?;
         if 2.0 * r.ego_half_width >= r.lane_width {
-            return Err(bad("road.ego_half_width", r.ego_half_width.to_string(), "less than half the lane width"));
+            return Err(bad(
+                "road.ego_half_width",
+                r.ego_half_width.to_string(),
+                "less than half the lane width",
+            ));
         }
         finite("ego.start", &self.ego.start)?;
         let (lo, hi) = r.ego_band();
         if !(lo..=hi).contains(&self.ego.start[1]) {
-            return Err(bad("ego.start", format!("{:?}", self.ego.start), "y within the road (edges minus the ego half-width)"));
+            return Err(bad(
+                "ego.start",
+                format!("{:?}", self.ego.start),
+                "y within the road (edges minus the ego half-width)",
+            ));
         }
         positive("ego.length", self.ego.length)?;
         positive("ego.width", self.ego.width)?;
@@ -531,10 +547,18 @@ impl DrivingScenario {
             return Err(bad("limits.v_min", l.v_min.to_string(), "in [0, v_max)"));
         }
         if !(l.v_min..=l.v_max).contains(&self.ego.start[3]) {
-            return Err(bad("ego.start", format!("{:?}", self.ego.start), "v within [v_min, v_max]"));
+            return Err(bad(
+                "ego.start",
+                format!("{:?}", self.ego.start),
+                "v within [v_min, v_max]",
+            ));
         }
         if !(self.ego.v_desired.is_finite() && (l.v_min..=l.v_max).contains(&self.ego.v_desired)) {
-            return Err(bad("ego.v_desired", self.ego.v_desired.to_string(), "within [v_min, v_max]"));
+            return Err(bad(
+                "ego.v_desired",
+                self.ego.v_desired.to_string(),
+                "within [v_min, v_max]",
+            ));
         }
         let g = &self.gains;
         positive("gains.p1", g.p1)?;
@@ -556,21 +580,37 @@ impl DrivingScenario {
         positive("other.width", o.width)?;
         let d0 = (self.ego.start[0] - o.start[0]).hypot(self.ego.start[1] - o.start[1]);
         if d0 <= o.safe_distance {
-            return Err(bad("other.start", format!("{:?}", o.start), "outside the safe distance of the ego start"));
+            return Err(bad(
+                "other.start",
+                format!("{:?}", o.start),
+                "outside the safe distance of the ego start",
+            ));
         }
         let lc = &self.lane_change;
         if lc.ego_lane >= r.lanes {
-            return Err(bad("lane_change.ego_lane", lc.ego_lane.to_string(), "a lane index below road.lanes"));
+            return Err(bad(
+                "lane_change.ego_lane",
+                lc.ego_lane.to_string(),
+                "a lane index below road.lanes",
+            ));
         }
         if lc.passing_lane >= r.lanes || lc.passing_lane == lc.ego_lane {
-            return Err(bad("lane_change.passing_lane", lc.passing_lane.to_string(), "a lane index below road.lanes, not the ego lane"));
+            return Err(bad(
+                "lane_change.passing_lane",
+                lc.passing_lane.to_string(),
+                "a lane index below road.lanes, not the ego lane",
+            ));
         }
         finite("lane_change.pass_margin", &[lc.pass_margin])?;
         positive("lane_change.trigger_gap", lc.trigger_gap)?;
         positive("lane_change.k_lat", lc.k_lat)?;
         positive("lane_change.theta_max", lc.theta_max)?;
         if lc.theta_max >= std::f64::consts::FRAC_PI_2 {
-            return Err(bad("lane_change.theta_max", lc.theta_max.to_string(), "below pi/2"));
+            return Err(bad(
+                "lane_change.theta_max",
+                lc.theta_max.to_string(),
+                "below pi/2",
+            ));
         }
         let t = &self.training;
         if t.horizon == 0 {
@@ -583,10 +623,18 @@ impl DrivingScenario {
         range("training.speed", t.speed)?;
         range("training.relative_speed", t.relative_speed)?;
         if t.speed[0] < l.v_min || t.speed[1] > l.v_max {
-            return Err(bad("training.speed", format!("{:?}", t.speed), "within [v_min, v_max]"));
+            return Err(bad(
+                "training.speed",
+                format!("{:?}", t.speed),
+                "within [v_min, v_max]",
+            ));
         }
         if t.relative_speed[0] < 0.0 {
-            return Err(bad("training.relative_speed", format!("{:?}", t.relative_speed), "non-negative"));
+            return Err(bad(
+                "training.relative_speed",
+                format!("{:?}", t.relative_speed),
+                "non-negative",
+            ));
         }
         if !(t.eps.is_finite() && t.eps > 0.0 && t.eps < 1.0) {
             return Err(bad("training.eps", t.eps.to_string(), "in (0, 1)"));
@@ -598,17 +646,35 @@ impl DrivingScenario {
             return Err(bad("training.test_samples", "0".into(), "at least 1"));
         }
         if t.generalization_samples == 0 {
-            return Err(bad("training.generalization_samples", "0".into(), "at least 1"));
+            return Err(bad(
+                "training.generalization_samples",
+                "0".into(),
+                "at least 1",
+            ));
         }
         if t.schedule.is_empty() {
-            return Err(bad("training.schedule", "[]".into(), "at least one iteration"));
+            return Err(bad(
+                "training.schedule",
+                "[]".into(),
+                "at least one iteration",
+            ));
         }
         for (i, c) in t.schedule.iter().enumerate() {
             if c.rate_samples == 0 || c.train < 2 || c.accuracy < 2 {
-                return Err(bad(&format!("training.schedule[{i}]"), format!("{c:?}"), "rate_samples >= 1, train >= 2, accuracy >= 2"));
+                return Err(bad(
+                    &format!("training.schedule[{i}]"),
+                    format!("{c:?}"),
+                    "rate_samples >= 1, train >= 2, accuracy >= 2",
+                ));
             }
         }
-        t.svm().validate().map_err(|e| bad("training.svm_c/k1/k2/negative_weight", e.to_string(), "valid SVM parameters"))?;
+        t.svm().validate().map_err(|e| {
+            bad(
+                "training.svm_c/k1/k2/negative_weight",
+                e.to_string(),
+                "valid SVM parameters",
+            )
+        })?;
         Ok(())
     }
 
@@ -660,7 +726,10 @@ impl Quadratic5 {
             value: format!("dimension {}", q.q_vec.len()),
             expected: "a 5 x 5 Q and a 5-vector q".into(),
         };
-        if q.q_vec.len() != FEATURES || q.q_mat.len() != FEATURES || q.q_mat.iter().any(|r| r.len() != FEATURES) {
+        if q.q_vec.len() != FEATURES
+            || q.q_mat.len() != FEATURES
+            || q.q_mat.iter().any(|r| r.len() != FEATURES)
+        {
             return Err(bad());
         }
         let mut out = Self {
@@ -683,8 +752,8 @@ impl Quadratic5 {
         let mut value = self.c;
         for i in 0..FEATURES {
             let mut qz = 0.0;
-            for j in 0..FEATURES {
-                qz += 0.5 * (self.q_mat[i][j] + self.q_mat[j][i]) * z[j];
+            for (j, zj) in z.iter().enumerate() {
+                qz += 0.5 * (self.q_mat[i][j] + self.q_mat[j][i]) * zj;
             }
             grad[i] += 2.0 * qz;
             value += z[i] * (qz + self.q_vec[i]);
@@ -704,7 +773,10 @@ pub fn learned_row(h: &Quadratic5, s: &RobotState, o: &ObstacleState, p_h: f64) 
     let (sin, cos) = s[2].sin_cos();
     let v = s[3];
     let row = Row {
-        a: [-g[2] * v * sin + g[3] * v * cos + g[4], g[2] * cos + g[3] * sin],
+        a: [
+            -g[2] * v * sin + g[3] * v * cos + g[4],
+            g[2] * cos + g[3] * sin,
+        ],
         c: g[0] * z[2] + g[1] * z[3] - g[2] * o.a[0] - g[3] * o.a[1] + p_h * value,
     };
     (row, value)
@@ -850,12 +922,42 @@ impl DrivingController {
             }
             bv.push(b);
         };
-        push([1.0, 0.0, 0.0, 0.0], false, -lim.u1_max, &mut self.a, &mut self.b);
-        push([-1.0, 0.0, 0.0, 0.0], false, -lim.u1_max, &mut self.a, &mut self.b);
-        push([0.0, 1.0, 0.0, 0.0], false, -lim.u2_max, &mut self.a, &mut self.b);
-        push([0.0, -1.0, 0.0, 0.0], false, -lim.u2_max, &mut self.a, &mut self.b);
+        push(
+            [1.0, 0.0, 0.0, 0.0],
+            false,
+            -lim.u1_max,
+            &mut self.a,
+            &mut self.b,
+        );
+        push(
+            [-1.0, 0.0, 0.0, 0.0],
+            false,
+            -lim.u1_max,
+            &mut self.a,
+            &mut self.b,
+        );
+        push(
+            [0.0, 1.0, 0.0, 0.0],
+            false,
+            -lim.u2_max,
+            &mut self.a,
+            &mut self.b,
+        );
+        push(
+            [0.0, -1.0, 0.0, 0.0],
+            false,
+            -lim.u2_max,
+            &mut self.a,
+            &mut self.b,
+        );
         for (r, _, soft) in &self.rows {
-            push([r.a[0], r.a[1], 0.0, 0.0], *soft, -r.c, &mut self.a, &mut self.b);
+            push(
+                [r.a[0], r.a[1], 0.0, 0.0],
+                *soft,
+                -r.c,
+                &mut self.a,
+                &mut self.b,
+            );
         }
         // Lane CLF through the heading reference, and speed CLF (SPEC §4 forms).
         let lc = sc.lane_change;
@@ -864,9 +966,24 @@ impl DrivingController {
         let e = wrap_angle(s[2] - theta_d);
         let ev = s[3] - sc.ego.v_desired;
         // V = (e / sigma)²: 2 e u1 / sigma² + eps e² / sigma² <= delta1 (likewise for speed).
-        let (sh, sv) = (g.heading_scale * g.heading_scale, g.speed_scale * g.speed_scale);
-        push([-2.0 * e / sh, 0.0, 1.0, 0.0], false, g.clf_eps * e * e / sh, &mut self.a, &mut self.b);
-        push([0.0, -2.0 * ev / sv, 0.0, 1.0], false, g.clf_eps * ev * ev / sv, &mut self.a, &mut self.b);
+        let (sh, sv) = (
+            g.heading_scale * g.heading_scale,
+            g.speed_scale * g.speed_scale,
+        );
+        push(
+            [-2.0 * e / sh, 0.0, 1.0, 0.0],
+            false,
+            g.clf_eps * e * e / sh,
+            &mut self.a,
+            &mut self.b,
+        );
+        push(
+            [0.0, -2.0 * ev / sv, 0.0, 1.0],
+            false,
+            g.clf_eps * ev * ev / sv,
+            &mut self.a,
+            &mut self.b,
+        );
         let problem = QpProblem::diagonal(&diag[..n], &linear[..n], &self.a, &self.b);
         match self.solver.solve(&problem)? {
             QpStatus::Solved => {
@@ -953,7 +1070,11 @@ impl OvertakingReport {
     pub fn summary(&self) -> String {
         format!(
             "{}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {}",
-            if self.learned { "with learned row" } else { "plain CBF-QP" },
+            if self.learned {
+                "with learned row"
+            } else {
+                "plain CBF-QP"
+            },
             match self.infeasible_at {
                 Some(t) => format!("QP infeasible at t = {t:.1} s"),
                 None => format!("all {} QPs feasible", self.steps),
@@ -1006,7 +1127,15 @@ pub fn simulate_overtaking(
         report.final_y = s[1];
         report.passed = s[0] - o.p[0] >= scenario.lane_change.pass_margin;
         if k == n {
-            steps.push(DriveStep { t, state: s, control: None, binding: vec![], other: o.p, h: None, infeasible: false });
+            steps.push(DriveStep {
+                t,
+                state: s,
+                control: None,
+                binding: vec![],
+                other: o.p,
+                h: None,
+                infeasible: false,
+            });
             break;
         }
         let outcome = ctl.solve(&s, &o, h)?;
@@ -1016,13 +1145,29 @@ pub fn simulate_overtaking(
                 if h.is_some_and(|v| v < 0.0) {
                     report.relaxed_steps += 1;
                 }
-                steps.push(DriveStep { t, state: s, control: Some(u), binding, other: o.p, h, infeasible: false });
+                steps.push(DriveStep {
+                    t,
+                    state: s,
+                    control: Some(u),
+                    binding,
+                    other: o.p,
+                    h,
+                    infeasible: false,
+                });
                 s = unicycle_exact_step(&s, &u, scenario.dt);
             }
             DriveOutcome::Infeasible => {
                 report.all_feasible = false;
                 report.infeasible_at = Some(t);
-                steps.push(DriveStep { t, state: s, control: None, binding: vec![], other: o.p, h: None, infeasible: true });
+                steps.push(DriveStep {
+                    t,
+                    state: s,
+                    control: None,
+                    binding: vec![],
+                    other: o.p,
+                    h: None,
+                    infeasible: true,
+                });
                 break;
             }
         }
@@ -1043,11 +1188,25 @@ pub fn trajectory_csv(steps: &[DriveStep]) -> String {
         let active = if st.binding.is_empty() {
             "-".to_owned()
         } else {
-            st.binding.iter().map(|k| k.name()).collect::<Vec<_>>().join(";")
+            st.binding
+                .iter()
+                .map(|k| k.name())
+                .collect::<Vec<_>>()
+                .join(";")
         };
         out.push_str(&format!(
             "{:.3},{:.12},{:.12},{:.12},{:.12},{},{},{},{},{:.12},{:.12}\n",
-            st.t, st.state[0], st.state[1], st.state[2], st.state[3], u1, u2, status, active, st.other[0], st.other[1]
+            st.t,
+            st.state[0],
+            st.state[1],
+            st.state[2],
+            st.state[3],
+            u1,
+            u2,
+            status,
+            active,
+            st.other[0],
+            st.other[1]
         ));
     }
     out
@@ -1065,7 +1224,10 @@ pub fn run_overtaking(
         report.passed = false;
     }
     crate::io::create_dir(out_dir)?;
-    crate::io::write_atomic(&out_dir.join("trajectory.csv"), trajectory_csv(&steps).as_bytes())?;
+    crate::io::write_atomic(
+        &out_dir.join("trajectory.csv"),
+        trajectory_csv(&steps).as_bytes(),
+    )?;
     let road = &scenario.road;
     let lane_lines: Vec<f64> = (1..road.lanes)
         .map(|i| road.right_edge + i as f64 * road.lane_width)
@@ -1102,13 +1264,20 @@ pub fn run_overtaking(
                     label: "other".into(),
                 },
             ],
-            ego_path: steps[..=k].iter().map(|p| (p.state[0], p.state[1])).collect(),
+            ego_path: steps[..=k]
+                .iter()
+                .map(|p| (p.state[0], p.state[1]))
+                .collect(),
         });
     }
     let title = format!(
         "{} ({})",
         scenario.name,
-        if model.is_some() { "with learned feasibility constraint" } else { "plain CBF-QP" }
+        if model.is_some() {
+            "with learned feasibility constraint"
+        } else {
+            "plain CBF-QP"
+        }
     );
     let svg = crate::plot::road_snapshots_svg(&title, &snaps)?;
     crate::io::write_atomic(&out_dir.join("snapshots.svg"), svg.as_bytes())?;
@@ -1236,11 +1405,20 @@ fn shuffle<T, R: Rng>(v: &mut [T], rng: &mut R) {
 }
 
 fn uniform<R: Rng>(rng: &mut R, r: [f64; 2]) -> f64 {
-    if r[1] > r[0] { rng.random_range(r[0]..r[1]) } else { r[0] }
+    if r[1] > r[0] {
+        rng.random_range(r[0]..r[1])
+    } else {
+        r[0]
+    }
 }
 
 /// `n` situations with the along-lane gap in `dx`, from `seed`.
-pub fn sample_situations(sc: &DrivingScenario, n: usize, dx: [f64; 2], seed: u64) -> Vec<Situation> {
+pub fn sample_situations(
+    sc: &DrivingScenario,
+    n: usize,
+    dx: [f64; 2],
+    seed: u64,
+) -> Vec<Situation> {
     let t = &sc.training;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n)
@@ -1249,15 +1427,25 @@ pub fn sample_situations(sc: &DrivingScenario, n: usize, dx: [f64; 2], seed: u64
             let y = uniform(&mut rng, t.y);
             let theta = uniform(&mut rng, t.theta);
             let v = uniform(&mut rng, t.speed);
-            let rel = uniform(&mut rng, [t.relative_speed[0].min(v), t.relative_speed[1].min(v)]);
+            let rel = uniform(
+                &mut rng,
+                [t.relative_speed[0].min(v), t.relative_speed[1].min(v)],
+            );
             [gap, y, theta, v, v - rel]
         })
         .collect()
 }
 
-fn label_all(sc: &DrivingScenario, zs: &[Situation], h: Option<&Quadratic5>) -> Result<Vec<DriveLabel>, DrivingError> {
+fn label_all(
+    sc: &DrivingScenario,
+    zs: &[Situation],
+    h: Option<&Quadratic5>,
+) -> Result<Vec<DriveLabel>, DrivingError> {
     zs.par_iter()
-        .map_init(|| DrivingController::new(sc), |ctl, z| label_situation(sc, ctl, z, h))
+        .map_init(
+            || DrivingController::new(sc),
+            |ctl, z| label_situation(sc, ctl, z, h),
+        )
         .collect()
 }
 
@@ -1312,7 +1500,12 @@ impl DrivingModel {
             message: e.to_string(),
         })?;
         let s = &m.surface;
-        if !(s.c.is_finite() && s.q_vec.iter().chain(s.q_mat.iter().flatten()).all(|v| v.is_finite())) {
+        if !(s.c.is_finite()
+            && s.q_vec
+                .iter()
+                .chain(s.q_mat.iter().flatten())
+                .all(|v| v.is_finite()))
+        {
             return Err(DrivingError::Invalid {
                 source_name: path.to_owned(),
                 field: "surface".into(),
@@ -1332,15 +1525,25 @@ fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
 
 fn measured(count: usize, of: usize) -> Measured {
     Measured {
-        value: if of == 0 { 0.0 } else { count as f64 / of as f64 },
+        value: if of == 0 {
+            0.0
+        } else {
+            count as f64 / of as f64
+        },
         count,
         of,
     }
 }
 
 fn counts(labels: &[DriveLabel]) -> (usize, usize) {
-    let adm = labels.iter().filter(|l| **l != DriveLabel::NotAdmissible).count();
-    let inf = labels.iter().filter(|l| **l == DriveLabel::Infeasible).count();
+    let adm = labels
+        .iter()
+        .filter(|l| **l != DriveLabel::NotAdmissible)
+        .count();
+    let inf = labels
+        .iter()
+        .filter(|l| **l == DriveLabel::Infeasible)
+        .count();
     (adm, inf)
 }
 
@@ -1363,7 +1566,11 @@ pub fn train_overtaking(
     let mut best: Option<(f64, Quadratic5)> = None;
     for k in 0..t.max_iterations {
         let c = t.counts(k);
-        progress(&format!("iteration {}: labelling {} states", k + 1, c.rate_samples));
+        progress(&format!(
+            "iteration {}: labelling {} states",
+            k + 1,
+            c.rate_samples
+        ));
         let zs = sample_situations(sc, c.rate_samples, t.dx, seed_for(seed, k, 1));
         let labels = label_all(sc, &zs, h.as_ref())?;
         let (adm, inf) = counts(&labels);
@@ -1384,7 +1591,11 @@ pub fn train_overtaking(
             accuracy_samples: 0,
             support_vectors: 0,
         };
-        let mut pool: Vec<(Situation, i8)> = zs.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())).collect();
+        let mut pool: Vec<(Situation, i8)> = zs
+            .iter()
+            .zip(&labels)
+            .map(|(z, l)| (*z, l.as_i8()))
+            .collect();
         if rate < t.eps || inf < 2 {
             table.push(row);
             break;
@@ -1393,11 +1604,22 @@ pub fn train_overtaking(
         let mut batch = 0;
         while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < t.top_up_batches {
             batch += 1;
-            let extra = sample_situations(sc, c.rate_samples, t.dx, seed_for(seed, k, 16 + batch as u64));
+            let extra = sample_situations(
+                sc,
+                c.rate_samples,
+                t.dx,
+                seed_for(seed, k, 16 + batch as u64),
+            );
             let extra_labels = label_all(sc, &extra, h.as_ref())?;
-            pool.extend(extra.iter().zip(&extra_labels).map(|(z, l)| (*z, l.as_i8())));
+            pool.extend(
+                extra
+                    .iter()
+                    .zip(&extra_labels)
+                    .map(|(z, l)| (*z, l.as_i8())),
+            );
         }
-        let mut new_negatives: Vec<Situation> = pool.iter().filter(|p| p.1 == -1).map(|p| p.0).collect();
+        let mut new_negatives: Vec<Situation> =
+            pool.iter().filter(|p| p.1 == -1).map(|p| p.0).collect();
         if t.keep_negatives {
             pool.extend(negatives.iter().map(|z| (*z, -1)));
         }
@@ -1412,7 +1634,8 @@ pub fn train_overtaking(
         shuffle(&mut pos, &mut rng);
         shuffle(&mut neg, &mut rng);
         let per_class = needed.min(pos.len()).min(neg.len());
-        let train_per = ((per_class as f64) * c.train as f64 / (c.train + c.accuracy) as f64).round() as usize;
+        let train_per =
+            ((per_class as f64) * c.train as f64 / (c.train + c.accuracy) as f64).round() as usize;
         let train_per = train_per.clamp(1.min(per_class), per_class);
         let mut x = Vec::new();
         let mut y = Vec::new();
@@ -1437,17 +1660,22 @@ pub fn train_overtaking(
         h = Some(Quadratic5::from_form(model.quadratic())?);
     }
     // A surface fitted in the last iteration has no measured rate; keep the best measured one.
-    let surface = best.map(|b| b.1).or(h).ok_or_else(|| DrivingError::Invalid {
-        source_name: sc.source_name.clone(),
-        field: "training".into(),
-        value: "no infeasible states found".into(),
-        expected: "a band in which the plain QP is sometimes infeasible".into(),
-    })?;
+    let surface = best
+        .map(|b| b.1)
+        .or(h)
+        .ok_or_else(|| DrivingError::Invalid {
+            source_name: sc.source_name.clone(),
+            field: "training".into(),
+            value: "no infeasible states found".into(),
+            expected: "a band in which the plain QP is sometimes infeasible".into(),
+        })?;
     progress("final evaluation");
     let evaluation = evaluate_surface(sc, &surface, seed)?;
     Ok(DrivingModel {
         scenario: sc.name.clone(),
-        features: ["x - xo", "y - yo", "vx - vxo", "vy - vyo", "theta"].map(String::from).to_vec(),
+        features: ["x - xo", "y - yo", "vx - vxo", "vy - vyo", "theta"]
+            .map(String::from)
+            .to_vec(),
         horizon: t.horizon,
         kernel: [t.k1, t.k2],
         seed,
@@ -1458,7 +1686,11 @@ pub fn train_overtaking(
 }
 
 /// In-band rate, generalization and coverage (SPEC §9) of `h`.
-pub fn evaluate_surface(sc: &DrivingScenario, h: &Quadratic5, seed: u64) -> Result<Evaluation, DrivingError> {
+pub fn evaluate_surface(
+    sc: &DrivingScenario,
+    h: &Quadratic5,
+    seed: u64,
+) -> Result<Evaluation, DrivingError> {
     let t = &sc.training;
     let test = sample_situations(sc, t.test_samples, t.dx, seed_for(seed, 1000, 2));
     let with = label_all(sc, &test, Some(h))?;
@@ -1474,11 +1706,19 @@ pub fn evaluate_surface(sc: &DrivingScenario, h: &Quadratic5, seed: u64) -> Resu
             }
         }
     }
-    let gen_states = sample_situations(sc, t.generalization_samples, t.generalization_dx, seed_for(seed, 1000, 3));
+    let gen_states = sample_situations(
+        sc,
+        t.generalization_samples,
+        t.generalization_dx,
+        seed_for(seed, 1000, 3),
+    );
     let gen_with = label_all(sc, &gen_states, Some(h))?;
     let gen_plain = label_all(sc, &gen_states, None)?;
     let (gadm, ginf) = counts(&gen_with);
-    let gen_in_c = gen_plain.iter().filter(|l| **l != DriveLabel::NotAdmissible).count();
+    let gen_in_c = gen_plain
+        .iter()
+        .filter(|l| **l != DriveLabel::NotAdmissible)
+        .count();
     let gen_h_ok = gen_plain
         .iter()
         .zip(&gen_with)
@@ -1493,7 +1733,11 @@ pub fn evaluate_surface(sc: &DrivingScenario, h: &Quadratic5, seed: u64) -> Resu
 }
 
 /// Share of admissible in-band situations the plain QP labels infeasible, with counts.
-pub fn plain_infeasibility(sc: &DrivingScenario, n: usize, seed: u64) -> Result<Measured, DrivingError> {
+pub fn plain_infeasibility(
+    sc: &DrivingScenario,
+    n: usize,
+    seed: u64,
+) -> Result<Measured, DrivingError> {
     let zs = sample_situations(sc, n, sc.training.dx, seed_for(seed, 0, 1));
     let labels = label_all(sc, &zs, None)?;
     let (adm, inf) = counts(&labels);
@@ -1579,7 +1823,7 @@ mod tests {
         fn edge_rows_match_automatic(y in -1.0..5.0f64, th in -0.6..0.6f64, v in 0.0..28.0f64) {
             let sys = Augmented { vo: [0.0, 0.0] };
             let closed = edge_rows(&[3.0, y, th, v], -1.0, 5.0, 1.0, 1.5);
-            for (k, (lo, sign)) in [(-1.0, 1.0), (-5.0, -1.0)].into_iter().enumerate() {
+            for (k, (lo, sign)) in [(-1.0, 1.0), (5.0, -1.0)].into_iter().enumerate() {
                 let hocbf = Hocbf::new(Edge { lo, sign }, vec![1.0, 1.5]).unwrap();
                 let auto = hocbf.row(&sys, &[3.0, y, th, v, 0.0, 0.0]).unwrap();
                 prop_assert!((auto.a[0] - closed[k].row.a[0]).abs() < 1e-12 * (1.0 + v));
@@ -1592,21 +1836,35 @@ mod tests {
     /// The learned row's `a . u + c` equals `dH/dt + pH H` by finite differences of a random quadratic.
     #[test]
     fn learned_row_is_the_time_derivative() {
-        let mut h = Quadratic5 { q_mat: [[0.0; 5]; 5], q_vec: [0.3, -0.2, 0.1, 0.4, -0.5], c: 0.7 };
+        let mut h = Quadratic5 {
+            q_mat: [[0.0; 5]; 5],
+            q_vec: [0.3, -0.2, 0.1, 0.4, -0.5],
+            c: 0.7,
+        };
         for i in 0..5 {
             for j in 0..5 {
                 h.q_mat[i][j] = 0.01 * ((i * 7 + j * 3) % 5) as f64 - 0.02;
             }
         }
         let s = [-12.0, 1.5, 0.05, 26.0];
-        let m = ConstantVelocity { start: [0.0, 0.0], velocity: [16.0, 0.0] };
+        let m = ConstantVelocity {
+            start: [0.0, 0.0],
+            velocity: [16.0, 0.0],
+        };
         let u = [0.1, -0.3];
         let (row, value) = learned_row(&h, &s, &ObstacleState::of(&m, 0.0), 1.0);
         let dt = 1e-6;
         let s1 = unicycle_exact_step(&s, &u, dt);
-        let h1 = h.value_gradient(&features(&s1, &ObstacleState::of(&m, dt))).0;
+        let h1 = h
+            .value_gradient(&features(&s1, &ObstacleState::of(&m, dt)))
+            .0;
         let deriv = (h1 - value) / dt;
-        assert!((row.value(&u) - (deriv + value)).abs() < 1e-4, "{} vs {}", row.value(&u), deriv + value);
+        assert!(
+            (row.value(&u) - (deriv + value)).abs() < 1e-4,
+            "{} vs {}",
+            row.value(&u),
+            deriv + value
+        );
     }
 
     #[test]
@@ -1626,7 +1884,11 @@ mod tests {
     fn qp_feasibility_sanity() {
         let sc = DrivingScenario::load("overtaking").unwrap();
         let mut ctl = DrivingController::new(&sc);
-        let o = ObstacleState { p: [80.0, 0.0], v: [16.0, 0.0], a: [0.0, 0.0] };
+        let o = ObstacleState {
+            p: [80.0, 0.0],
+            v: [16.0, 0.0],
+            a: [0.0, 0.0],
+        };
         let s = [0.0, 0.0, 0.0, 28.0];
         let DriveOutcome::Feasible { u, .. } = ctl.solve(&s, &o, None).unwrap() else {
             panic!("expected feasible");
@@ -1636,7 +1898,33 @@ mod tests {
             assert!(r.value(&u) >= -1e-9);
         }
         // 4 m behind at 20 m/s closing speed, straight on: no control in the box avoids it.
-        let o = ObstacleState { p: [8.0, 0.0], v: [8.0, 0.0], a: [0.0, 0.0] };
+        let o = ObstacleState {
+            p: [8.0, 0.0],
+            v: [8.0, 0.0],
+            a: [0.0, 0.0],
+        };
         assert_eq!(ctl.solve(&s, &o, None).unwrap(), DriveOutcome::Infeasible);
+    }
+}
+
+#[cfg(test)]
+mod closed_loop_tests {
+    use super::*;
+
+    /// Without the learned row the QP goes infeasible; with it (trained from seed 1) the ego
+    /// overtakes: every QP feasible, never inside the disk, on the road, back to 28 m/s.
+    #[test]
+    fn learned_row_makes_overtaking_feasible() {
+        let sc = DrivingScenario::load("overtaking").unwrap();
+        let (_, plain) = simulate_overtaking(&sc, None).unwrap();
+        assert!(plain.infeasible_at.is_some(), "{}", plain.summary());
+        let model = train_overtaking(&sc, 1, &|_| {}).unwrap();
+        let json = serde_json::to_string(&model).unwrap();
+        let model = DrivingModel::from_json(&json, "mem").unwrap();
+        let (_, learned) = simulate_overtaking(&sc, Some(&model)).unwrap();
+        assert!(learned.succeeded(sc.ego.v_desired), "{}", learned.summary());
+        assert!(
+            learned.all_feasible && learned.min_clearance >= 0.0 && learned.min_edge_margin >= 0.0
+        );
     }
 }
