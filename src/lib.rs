@@ -2,6 +2,7 @@
 pub mod barrier;
 pub mod bench;
 pub mod controller;
+pub mod driving;
 pub mod figures;
 pub mod hocbf;
 pub mod io;
