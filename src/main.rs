@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use feasible::controller::FeatureMap;
+use feasible::driving::{DrivingModel, DrivingScenario, run_overtaking, train_overtaking};
 use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
 use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
 use feasible::label::LabelSetting;
@@ -190,7 +191,31 @@ fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<Ty
     })
 }
 
+/// Driving scenarios are the built-in `overtaking` and TOML files with a `[road]` table.
+fn is_driving(name_or_path: &str) -> bool {
+    name_or_path == "overtaking"
+        || (Path::new(name_or_path).is_file()
+            && std::fs::read_to_string(name_or_path).is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
+}
+
+fn run_simulate_driving(args: &SimulateArgs) -> Result<()> {
+    if args.all_destinations || args.destination.is_some() || args.relax_bounds {
+        bail!("--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`", args.scenario);
+    }
+    let scenario = DrivingScenario::load(&args.scenario)?;
+    let model = match &args.constraint {
+        Some(p) => Some(DrivingModel::load(Path::new(p))?),
+        None => None,
+    };
+    let report = run_overtaking(&scenario, model.as_ref(), &args.out)?;
+    println!("{}", report.summary());
+    Ok(())
+}
+
 fn run_simulate(args: SimulateArgs) -> Result<()> {
+    if is_driving(&args.scenario) {
+        return run_simulate_driving(&args);
+    }
     let scenario = Scenario::load(&args.scenario)?;
     let constraints = load_constraints(&scenario, &args.constraint)?;
     let controller_name = if constraints.is_empty() {
@@ -328,9 +353,27 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
+fn run_train_driving(args: &TrainArgs, pool: &rayon::ThreadPool) -> Result<()> {
+    if args.features.is_some() || args.figures.is_some() {
+        bail!("--features and --figures apply to robot scenarios, not to `{}`", args.scenario);
+    }
+    let scenario = DrivingScenario::load(&args.scenario)?;
+    let bar = ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let model = pool.install(|| train_overtaking(&scenario, args.seed, &|phase| bar.set_message(phase.to_owned())))?;
+    bar.finish_and_clear();
+    print!("{}", format_table(&model.table, &model.evaluation));
+    model.save(&args.out)?;
+    println!("model written to {}", args.out.display());
+    Ok(())
+}
+
 fn run_train(args: TrainArgs) -> Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
     let pool = thread_pool(args.threads)?;
+    if is_driving(&args.scenario) {
+        return run_train_driving(&args, &pool);
+    }
+    let scenario = Scenario::load(&args.scenario)?;
     let trained = pool.install(|| -> Result<_> {
         let (mut setting, learn) = training_setup(&scenario)?;
         if let Some(f) = args.features {
