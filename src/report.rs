@@ -45,6 +45,9 @@ pub enum ReportError {
     /// Model file.
     #[error(transparent)]
     Model(#[from] ModelError),
+    /// Driving scenario.
+    #[error(transparent)]
+    Driving(#[from] crate::driving::DrivingError),
     /// JSON encoding.
     #[error("JSON: {0}")]
     Json(#[from] serde_json::Error),
@@ -144,6 +147,10 @@ pub struct Reproduction {
     pub irregular: Study,
     /// Closed-loop outcomes.
     pub outcomes: Vec<Outcome>,
+    /// Overtaking training study (features: relative position and velocity, heading).
+    pub overtaking: Study,
+    /// Overtaking runs: (controller, summary, overtook).
+    pub overtaking_runs: Vec<(String, String, bool)>,
     /// Training seed.
     pub seed: u64,
     /// Quick mode.
@@ -456,7 +463,42 @@ pub fn reproduce(
         svg: runs_map_svg(&irregular, "Fig. 7: irregular obstacle", &runs(&fig7))?,
     });
 
+    // Fig. 8: overtaking, plain and with the learned constraint.
+    progress("Fig. 8: training and running the overtaking scenario");
+    let driving = crate::driving::DrivingScenario::load("overtaking")?;
+    let t_drive = std::time::Instant::now();
+    let drive_model = crate::driving::train_overtaking(&driving, opts.seed, &|_| {})?;
+    let drive_train_seconds = t_drive.elapsed().as_secs_f64();
+    drive_model.save(&opts.out.join("model_overtaking.json"))?;
+    let mut overtaking = Vec::new();
+    for (name, model) in [("plain", None), ("learned", Some(&drive_model))] {
+        let dir = opts.out.join(format!("overtaking_{name}"));
+        let report = crate::driving::run_overtaking(&driving, model, &dir)?;
+        for (file, what) in [("snapshots.svg", "snapshots at 1, 3, 7, 10 s"), ("controls.svg", "controls")] {
+            let svg = std::fs::read_to_string(dir.join(file)).map_err(|source| IoError::Os {
+                path: dir.join(file),
+                source,
+            })?;
+            figures.push(Figure {
+                stem: format!("fig8_overtaking_{name}_{}", file.trim_end_matches(".svg")),
+                caption: format!("Fig. 8 ({name}): overtaking {what}; {}", report.summary()),
+                svg,
+            });
+        }
+        overtaking.push((name.to_owned(), report));
+    }
+    let overtaking_study = Study {
+        scenario: driving.name.clone(),
+        features: FeatureMap::Relative,
+        table: drive_model.table.clone(),
+        evaluation: drive_model.evaluation.clone(),
+        train_seconds: drive_train_seconds,
+        settings: LearnSettings::table_one(),
+    };
+
     let reproduction = Reproduction {
+        overtaking: overtaking_study,
+        overtaking_runs: overtaking.iter().map(|(n, r)| (n.clone(), r.summary(), r.succeeded(driving.ego.v_desired))).collect(),
         regular: reg_study,
         regular_polar: polar_study,
         irregular: irr_study,
@@ -838,6 +880,15 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         h,
         "<h2 id=\"table2\">Table II: irregular obstacle, horizon 60</h2>\n{}",
         html_table(&TABLE_HEADER, &t2)
+    );
+    let _ = writeln!(
+        h,
+        "<h2 id=\"overtaking\">Overtaking (paper §V-B: about 6 iterations to a rate below 0.001)</h2>\n<pre>{}</pre>\n<ul>{}</ul>",
+        html_escape(&format_table(&r.overtaking.table, &r.overtaking.evaluation)),
+        r.overtaking_runs
+            .iter()
+            .map(|(n, s, ok)| format!("<li>{}: {} (overtook: {ok})</li>", html_escape(n), html_escape(s)))
+            .collect::<String>()
     );
     let _ = writeln!(
         h,
