@@ -95,10 +95,9 @@ impl Quadratic4 {
         let mut grad = self.q_vec;
         let mut value = self.c;
         for i in 0..4 {
-            let mut qz = 0.0;
-            for j in 0..4 {
-                qz += 0.5 * (self.q_mat[i][j] + self.q_mat[j][i]) * z[j];
-            }
+            let qz: f64 = (0..4)
+                .map(|j| 0.5 * (self.q_mat[i][j] + self.q_mat[j][i]) * z[j])
+                .sum();
             grad[i] += 2.0 * qz;
             value += z[i] * (qz + self.q_vec[i]);
         }

@@ -212,14 +212,14 @@ impl<B: BarrierFunction> Hocbf<B> {
         // Control coefficients at every order 1..=m: d/ds L_{f + s g_j}^k b at s = 0.
         let xs: Vec<Dual<f64>> = x.iter().map(|&xi| Dual::new(xi, 0.0)).collect();
         let mut a = vec![0.0; q];
-        for j in 0..q {
+        for (j, a_j) in a.iter_mut().enumerate() {
             let us: Vec<Dual<f64>> = (0..q)
                 .map(|l| Dual::new(0.0, if l == j { 1.0 } else { 0.0 }))
                 .collect();
-            for k in 1..=m {
+            for (k, lie_k_drift) in lie_drift.iter().enumerate().skip(1) {
                 let value = lie_k(k, sys, &self.barrier, &xs, &us)?;
                 if k < m {
-                    let tol = 1e-9 * (1.0 + lie_drift[k].abs());
+                    let tol = 1e-9 * (1.0 + lie_k_drift.abs());
                     if value.eps.abs() > tol {
                         return Err(HocbfError::RelativeDegreeTooHigh {
                             degree: m,
@@ -228,7 +228,7 @@ impl<B: BarrierFunction> Hocbf<B> {
                         });
                     }
                 } else {
-                    a[j] = value.eps;
+                    *a_j = value.eps;
                 }
             }
         }

@@ -328,11 +328,10 @@ fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
 }
 
 /// Class-balanced split: up to `train/2` and `accuracy/2` of each class, in sample order.
-fn balanced_split(
-    samples: &[([f64; 4], i8)],
-    train: usize,
-    accuracy: usize,
-) -> (Vec<([f64; 4], i8)>, Vec<([f64; 4], i8)>) {
+/// A labelled sample: relative state `z` and label `1`, `-1` or `0`.
+pub type Sample = ([f64; 4], i8);
+
+fn balanced_split(samples: &[Sample], train: usize, accuracy: usize) -> (Vec<Sample>, Vec<Sample>) {
     let pos: Vec<_> = samples.iter().filter(|s| s.1 == 1).collect();
     let neg: Vec<_> = samples.iter().filter(|s| s.1 == -1).collect();
     let want = (train + accuracy) / 2;
