@@ -26,7 +26,10 @@
 //! `N` the active rows), updated by Givens rotations. Every iterate is
 //! dual feasible, the objective increases monotonically, and the method
 //! terminates in finitely many steps with the exact optimum (up to rounding)
-//! or with a proof of infeasibility.
+//! or with a proof of infeasibility. When the steps taken from a far-away
+//! `x₀` (e.g. a tiny `P`) may have accumulated rounding error, one step of
+//! iterative refinement restores the active rows to equality after a row is
+//! added.
 //!
 //! Rows are normalised internally to unit Euclidean norm, so rows scaled by
 //! `1e-6` or `1e6` behave like unit rows; the reported multipliers refer to the
@@ -45,9 +48,10 @@
 //! row this is exactly `aᵢ·x − bᵢ ≥ −tol·max(1, |bᵢ|)`, and the test is
 //! invariant under scaling a row by a positive factor. A zero row (`aᵢ = 0`)
 //! is satisfied when `bᵢ ≤ tol` and makes the problem infeasible when
-//! `bᵢ > tol`. A row that the active rows span up to
-//! [`QpSettings::dependency_tol`] is treated as linearly dependent on them
-//! (Goldfarb–Idnani's pure dual step).
+//! `bᵢ > tol` (an absolute test: a zero row has no scale). A row that the
+//! active rows span up to [`QpSettings::dependency_tol`] is treated as
+//! linearly dependent on them (Goldfarb–Idnani's pure dual step); if no
+//! active multiplier can then decrease, the problem is infeasible.
 //!
 //! # Outcomes
 //!
@@ -56,11 +60,16 @@
 //! problem, not an error, and comes with a Farkas certificate
 //! ([`QpSolver::infeasibility_certificate`]). Errors ([`QpError`]) are
 //! reserved for invalid input (wrong lengths, non-finite entries, `P` not
-//! positive definite), exceeded capacity, invalid settings, and the iteration
-//! limit, which a correct run never reaches.
+//! positive definite), exceeded capacity, invalid settings, an iterate
+//! overflowing `f64` (absurdly scaled data), and the iteration limit, which a
+//! correct run never reaches. An error never comes with an answer.
+//!
+//! # Performance
 //!
 //! The solver allocates only in [`QpSolver::new`]; `solve` works in the
-//! preallocated workspace.
+//! preallocated workspace. Kernels are monomorphised for `n ≤ 6`; a
+//! diagonal `P` ([`Hessian::Diagonal`]) skips the Cholesky factorisation.
+//! Each solve costs `O(m·n)` per added row plus `O(n²)` per step.
 //!
 //! # Example
 //!
@@ -68,7 +77,7 @@
 //! with objective `2` and multiplier `2`.
 //!
 //! ```
-//! use feasible_qp::qp::{QpProblem, QpSolver, QpStatus};
+//! use feasible::qp::{QpProblem, QpSolver, QpStatus};
 //!
 //! let p = [2.0, 0.0, 0.0, 2.0];
 //! let q = [0.0, 0.0];
@@ -106,6 +115,7 @@ pub enum QpStatus {
 
 /// Errors reported by [`QpSolver::solve`] (and [`QpSettings::validate`]).
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum QpError {
     /// An input slice has the wrong length.
     #[error("dimension mismatch in `{name}`: expected length {expected}, got {got}")]
@@ -149,6 +159,13 @@ pub enum QpError {
         /// The limit that was in force.
         limit: usize,
     },
+    /// An iterate left the range of `f64` (an extremely badly scaled
+    /// problem, e.g. `P ≈ 1e-300·I`); no answer is returned.
+    #[error("numerical overflow: the iterate is not finite after {iterations} iterations")]
+    Overflow {
+        /// Steps taken before the overflow was detected.
+        iterations: usize,
+    },
     /// A field of [`QpSettings`] is out of range.
     #[error("invalid setting `{name}` = {value}")]
     InvalidSettings {
@@ -162,9 +179,9 @@ pub enum QpError {
 /// Solver tolerances and limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct QpSettings {
-    /// Relative feasibility tolerance on normalised rows (see module docs). Default `1e-9`.
+    /// Row i holds when `âᵢ·x − b̂ᵢ ≥ −tol·max(1, |b̂ᵢ|)` (normalised row). Default `1e-9`.
     pub feasibility_tol: f64,
-    /// A row is linearly dependent on the active rows when its component outside their span is at most this fraction of its norm (in the `P⁻¹` metric). Default `1e-10`.
+    /// Relative size (`P⁻¹` metric) below which a new row counts as dependent on the active rows. Default `1e-10`.
     pub dependency_tol: f64,
     /// Iteration limit; `None` means `10·(m+n) + 100`. Default `None`.
     pub max_iterations: Option<usize>,
@@ -262,17 +279,6 @@ impl<'a> QpProblem<'a> {
     }
 }
 
-/// Per-row state during a solve.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum RowState {
-    /// Regular row, currently not in the active set.
-    Inactive,
-    /// Regular row in the active set.
-    Active,
-    /// Row that is always satisfied (zero row with `b ≤ tol`, or `b̂ = −∞`).
-    Ignored,
-}
-
 /// Goldfarb–Idnani solver with preallocated workspace.
 ///
 /// Create once with the largest sizes you need, then call [`solve`](Self::solve)
@@ -294,7 +300,9 @@ pub struct QpSolver {
     a_hat: Vec<f64>,
     b_hat: Vec<f64>,
     row_norm: Vec<f64>,
-    state: Vec<RowState>,
+    /// Selection threshold on `âᵢ·x`: row i is a violated candidate iff
+    /// `âᵢ·x < thr[i]`; `−∞` for active rows and rows that always hold.
+    thr: Vec<f64>,
     lambda: Vec<f64>,
     certificate: Vec<f64>,
     // Per variable.
@@ -312,6 +320,24 @@ pub struct QpSolver {
 /// Problem dimension, known at compile time ([`Fixed`]) or at run time ([`Dyn`]).
 trait Dim: Copy {
     fn get(self) -> usize;
+
+    /// Step 1 of Goldfarb–Idnani: the candidate row (`âᵢ·x < thrᵢ`) with the
+    /// most negative slack `âᵢ·x − b̂ᵢ`, or `usize::MAX` if there is none.
+    #[inline(always)]
+    fn most_violated(self, a_hat: &[f64], b_hat: &[f64], thr: &[f64], x: &[f64]) -> usize {
+        let n = self.get();
+        let mut p = usize::MAX;
+        let mut worst = 0.0;
+        for i in 0..b_hat.len() {
+            let ax = dot(&a_hat[i * n..i * n + n], x);
+            let s = ax - b_hat[i];
+            if ax < thr[i] && s < worst {
+                worst = s;
+                p = i;
+            }
+        }
+        p
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -321,6 +347,29 @@ impl<const N: usize> Dim for Fixed<N> {
     #[inline(always)]
     fn get(self) -> usize {
         N
+    }
+
+    #[inline(always)]
+    fn most_violated(self, a_hat: &[f64], b_hat: &[f64], thr: &[f64], x: &[f64]) -> usize {
+        let m = b_hat.len();
+        let rows = &a_hat.as_chunks::<N>().0[..m];
+        let thr = &thr[..m];
+        let x: &[f64; N] = x[..N].try_into().expect("length N");
+        let mut p = usize::MAX;
+        let mut worst = 0.0;
+        for i in 0..m {
+            let row = &rows[i];
+            let mut ax = 0.0;
+            for k in 0..N {
+                ax += row[k] * x[k];
+            }
+            let s = ax - b_hat[i];
+            if ax < thr[i] && s < worst {
+                worst = s;
+                p = i;
+            }
+        }
+        p
     }
 }
 
@@ -355,6 +404,12 @@ fn first_non_finite(v: &[f64]) -> Option<usize> {
     } else {
         None
     }
+}
+
+/// Selection threshold of a regular row: violated iff `â·x < b̂ − tol·max(1, |b̂|)`.
+#[inline(always)]
+fn threshold(b_hat: f64, tol: f64) -> f64 {
+    b_hat - tol * b_hat.abs().max(1.0)
 }
 
 /// Givens rotation `(c, s)` with `c·a + s·b = h ≥ 0`, `−s·a + c·b = 0`.
@@ -406,7 +461,7 @@ impl QpSolver {
             a_hat: vec![0.0; max_rows * max_vars],
             b_hat: vec![0.0; max_rows],
             row_norm: vec![0.0; max_rows],
-            state: vec![RowState::Inactive; max_rows],
+            thr: vec![f64::NEG_INFINITY; max_rows],
             lambda: vec![0.0; max_rows],
             certificate: vec![0.0; max_rows],
             j: vec![0.0; nn],
@@ -448,7 +503,7 @@ impl QpSolver {
     }
 
     /// Primal solution (length `n`) when the last status is `Solved`; after
-    /// `Infeasible`, the last (infeasible) iterate.
+    /// `Infeasible`, the last (infeasible) iterate. Unspecified after an error.
     pub fn x(&self) -> &[f64] {
         &self.x[..self.n]
     }
@@ -461,7 +516,7 @@ impl QpSolver {
 
     /// Lagrange multipliers `λ ≥ 0` (length `m`, for the rows as given) when
     /// `Solved`: `P x + q = Aᵀ λ`, `λᵢ = 0` for inactive rows. All zero after
-    /// `Infeasible`.
+    /// `Infeasible`; unspecified after an error.
     pub fn multipliers(&self) -> &[f64] {
         &self.lambda[..self.m]
     }
@@ -542,7 +597,9 @@ impl QpSolver {
                 capacity: self.max_rows,
             });
         }
-        for (name, v) in [("p", p_slice), ("q", pr.q), ("a", pr.a), ("b", pr.b)] {
+        // `a` is checked while it is normalised (the sum of squares of a row
+        // is non-finite iff one of its entries is, or it overflows).
+        for (name, v) in [("p", p_slice), ("q", pr.q), ("b", pr.b)] {
             if let Some(index) = first_non_finite(v) {
                 return Err(QpError::NonFinite { name, index });
             }
@@ -565,12 +622,25 @@ impl QpSolver {
     }
 
     fn run<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) -> Result<QpStatus, QpError> {
+        let bad_row = self.normalize_rows(dim, pr)?;
         self.factor(dim, pr)?;
-        if let Some(status) = self.normalize_rows(dim, pr) {
+        if let Some(i) = bad_row {
+            // A row that no finite x satisfies.
+            let m = self.m;
+            self.has_certificate = self.row_norm[i] == 0.0;
+            if self.has_certificate {
+                self.certificate[..m].fill(0.0);
+                self.certificate[i] = 1.0;
+            }
             self.objective = f64::INFINITY;
-            return Ok(status);
+            return Ok(QpStatus::Infeasible);
         }
         let status = self.iterate(dim)?;
+        if status == QpStatus::Solved && first_non_finite(&self.x[..self.n]).is_some() {
+            return Err(QpError::Overflow {
+                iterations: self.iterations,
+            });
+        }
         match status {
             QpStatus::Solved => self.finish_solved(dim, pr),
             QpStatus::Infeasible => {
@@ -608,7 +678,7 @@ impl QpSolver {
                     for k in 0..c {
                         s -= l[c * n + k] * l[c * n + k];
                     }
-                    if !(s > eps_n * p[c * n + c].abs()) {
+                    if s.is_nan() || s <= eps_n * p[c * n + c].abs() {
                         return Err(QpError::NotPositiveDefinite { index: c, pivot: s });
                     }
                     let lcc = s.sqrt();
@@ -651,66 +721,68 @@ impl QpSolver {
         Ok(())
     }
 
-    /// Normalises rows; returns `Some(Infeasible)` if a row can never be met.
-    fn normalize_rows<D: Dim>(&mut self, dim: D, pr: &QpProblem<'_>) -> Option<QpStatus> {
+    /// Normalises rows and sets the selection thresholds. Returns the first
+    /// row that no finite `x` can satisfy (zero row with `b > tol`, or `b̂`
+    /// overflowing to `+∞`), after checking every entry of `a` for finiteness.
+    fn normalize_rows<D: Dim>(
+        &mut self,
+        dim: D,
+        pr: &QpProblem<'_>,
+    ) -> Result<Option<usize>, QpError> {
         let n = dim.get();
         let m = self.m;
         let tol = self.settings.feasibility_tol;
+        let mut bad_row = None;
+        if n == 0 {
+            // Only zero rows.
+            for (i, &bi) in pr.b.iter().enumerate() {
+                self.row_norm[i] = 0.0;
+                self.b_hat[i] = bi;
+                self.thr[i] = f64::NEG_INFINITY;
+                if bi > tol && bad_row.is_none() {
+                    bad_row = Some(i);
+                }
+            }
+            return Ok(bad_row);
+        }
+        let a = &pr.a[..m * n];
+        let a_hat = &mut self.a_hat[..m * n];
+        let b = &pr.b[..m];
+        let row_norm = &mut self.row_norm[..m];
+        let b_hat = &mut self.b_hat[..m];
+        let thr = &mut self.thr[..m];
         for i in 0..m {
-            let row = &pr.a[i * n..i * n + n];
-            let out = &mut self.a_hat[i * n..i * n + n];
-            let bi = pr.b[i];
+            let row = &a[i * n..i * n + n];
+            let out = &mut a_hat[i * n..i * n + n];
             let mut ss = 0.0;
             for &v in row {
                 ss += v * v;
             }
-            let norm = if ss.is_finite() && ss >= f64::MIN_POSITIVE {
+            // Fast path: the sum of squares is a normal, finite number (false
+            // for NaN and ±∞ entries) and b̂ is finite.
+            if (f64::MIN_POSITIVE..=f64::MAX).contains(&ss) {
                 let norm = ss.sqrt();
                 let inv = 1.0 / norm;
                 for (o, &v) in out.iter_mut().zip(row) {
                     *o = v * inv;
                 }
-                self.b_hat[i] = bi * inv;
-                norm
-            } else {
-                // Overflow/underflow of the sum of squares: scale by max |a_ij|.
-                let amax = row.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
-                if amax == 0.0 {
-                    0.0
-                } else {
-                    let mut ss = 0.0;
-                    for &v in row {
-                        ss += (v / amax) * (v / amax);
-                    }
-                    let s = ss.sqrt();
-                    for (o, &v) in out.iter_mut().zip(row) {
-                        *o = (v / amax) / s;
-                    }
-                    self.b_hat[i] = (bi / amax) / s;
-                    amax * s
+                let bh = b[i] * inv;
+                row_norm[i] = norm;
+                b_hat[i] = bh;
+                if bh.is_finite() {
+                    thr[i] = threshold(bh, tol);
+                    continue;
                 }
-            };
-            self.row_norm[i] = norm;
-            if norm == 0.0 {
-                self.b_hat[i] = bi;
-                if bi > tol {
-                    self.certificate[..m].fill(0.0);
-                    self.certificate[i] = 1.0;
-                    self.has_certificate = true;
-                    return Some(QpStatus::Infeasible);
-                }
-                self.state[i] = RowState::Ignored;
-            } else if self.b_hat[i] == f64::INFINITY {
-                // Would need |x| beyond the f64 range.
-                self.has_certificate = false;
-                return Some(QpStatus::Infeasible);
-            } else if self.b_hat[i] == f64::NEG_INFINITY {
-                self.state[i] = RowState::Ignored;
-            } else {
-                self.state[i] = RowState::Inactive;
+            }
+            let (norm, bh, th, bad) = normalize_row_slow(row, b[i], tol, i, out)?;
+            row_norm[i] = norm;
+            b_hat[i] = bh;
+            thr[i] = th;
+            if bad && bad_row.is_none() {
+                bad_row = Some(i);
             }
         }
-        None
+        Ok(bad_row)
     }
 
     /// The Goldfarb–Idnani iteration, starting from `x₀` with an empty active set.
@@ -719,13 +791,15 @@ impl QpSolver {
         let m = self.m;
         let tol = self.settings.feasibility_tol;
         let dep2 = self.settings.dependency_tol * self.settings.dependency_tol;
+        // Refinement is skipped while the active rows hold to 1e-3·tol.
+        let skip_tol = 1e-3 * tol;
         let max_it = self.settings.max_iterations.unwrap_or(10 * (m + n) + 100);
 
         let Self {
             a_hat,
             b_hat,
             row_norm,
-            state,
+            thr,
             certificate,
             j,
             r,
@@ -742,7 +816,7 @@ impl QpSolver {
         } = self;
         let a_hat = &a_hat[..m * n];
         let b_hat = &b_hat[..m];
-        let state = &mut state[..m];
+        let thr = &mut thr[..m];
         let j = &mut j[..n * n];
         let r = &mut r[..n * n];
         let d = &mut d[..n];
@@ -754,21 +828,20 @@ impl QpSolver {
 
         let mut nq = 0usize;
         let mut iters = 0usize;
+        // Bound on the magnitude of everything accumulated into x since the
+        // last refinement; rounding error in x is O(n·ε·drift).
+        let mut drift = x.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+        let drift_factor = 16.0 * n as f64 * f64::EPSILON;
+        if n == 0 {
+            // Every row is a zero row, and none of them is violated.
+            *iterations = 0;
+            *n_active = 0;
+            return Ok(QpStatus::Solved);
+        }
 
         loop {
             // Step 1: most violated inactive row.
-            let mut p = usize::MAX;
-            let mut worst = 0.0;
-            for i in 0..m {
-                if state[i] != RowState::Inactive {
-                    continue;
-                }
-                let s = dot(&a_hat[i * n..i * n + n], x) - b_hat[i];
-                if s < worst && s < -tol * b_hat[i].abs().max(1.0) {
-                    worst = s;
-                    p = i;
-                }
-            }
+            let p = dim.most_violated(a_hat, b_hat, thr, x);
             if p == usize::MAX {
                 *iterations = iters;
                 *n_active = nq;
@@ -776,6 +849,7 @@ impl QpSolver {
             }
             let ap = &a_hat[p * n..p * n + n];
             let bp = b_hat[p];
+            let thr_p = thr[p];
             let mut up = 0.0;
 
             // Step 2: make row p active.
@@ -787,8 +861,8 @@ impl QpSolver {
                 iters += 1;
 
                 // d = Jᵀ a_p.
-                for k in 0..n {
-                    d[k] = dot(&j[k * n..k * n + n], ap);
+                for (dk, col) in d.iter_mut().zip(j.chunks_exact(n)) {
+                    *dk = dot(col, ap);
                 }
                 let mut d1sq = 0.0;
                 for &v in &d[..nq] {
@@ -826,6 +900,15 @@ impl QpSolver {
 
                 if dependent {
                     if kdrop == usize::MAX {
+                        if dot(ap, x) >= thr_p {
+                            // Partial steps have already brought row p within
+                            // tolerance: it counts as satisfied, rescan.
+                            if drift * drift_factor > skip_tol {
+                                refine(n, nq, skip_tol, a_hat, b_hat, active, r, j, x, u, rv, d);
+                                drift = x.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+                            }
+                            break;
+                        }
                         // a_p = N rv with rv ≤ 0 and a_p·x < b_p on the active
                         // face: (1, −rv) is a Farkas certificate.
                         certificate[..m].fill(0.0);
@@ -844,7 +927,8 @@ impl QpSolver {
                         u[c] = (u[c] - t1 * rv[c]).max(0.0);
                     }
                     up += t1;
-                    state[active[kdrop]] = RowState::Inactive;
+                    let i = active[kdrop];
+                    thr[i] = threshold(b_hat[i], tol);
                     drop_active(kdrop, nq, n, r, j, u, active);
                     nq -= 1;
                     continue;
@@ -863,9 +947,12 @@ impl QpSolver {
 
                 if t2 <= t1 {
                     // Full step: add row p.
+                    let mut zmax = 0.0f64;
                     for (xi, &zi) in x.iter_mut().zip(z.iter()) {
                         *xi += t2 * zi;
+                        zmax = zmax.max(zi.abs());
                     }
+                    drift += t2 * zmax;
                     for c in 0..nq {
                         u[c] = (u[c] - t2 * rv[c]).max(0.0);
                     }
@@ -884,18 +971,26 @@ impl QpSolver {
                     active[nq] = p;
                     u[nq] = up;
                     nq += 1;
-                    state[p] = RowState::Active;
+                    thr[p] = f64::NEG_INFINITY;
+                    if drift * drift_factor > skip_tol {
+                        refine(n, nq, skip_tol, a_hat, b_hat, active, r, j, x, u, rv, d);
+                        drift = x.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+                    }
                     break;
                 }
                 // Partial step: move, then drop the blocking row.
+                let mut zmax = 0.0f64;
                 for (xi, &zi) in x.iter_mut().zip(z.iter()) {
                     *xi += t1 * zi;
+                    zmax = zmax.max(zi.abs());
                 }
+                drift += t1 * zmax;
                 for c in 0..nq {
                     u[c] = (u[c] - t1 * rv[c]).max(0.0);
                 }
                 up += t1;
-                state[active[kdrop]] = RowState::Inactive;
+                let i = active[kdrop];
+                thr[i] = threshold(b_hat[i], tol);
                 drop_active(kdrop, nq, n, r, j, u, active);
                 nq -= 1;
             }
@@ -932,6 +1027,113 @@ impl QpSolver {
         }
         self.objective = 0.5 * quad + dot(pr.q, x);
     }
+}
+
+/// One step of iterative refinement on the active set: moves `x` by the
+/// smallest (in the `P` norm) correction that restores `Nᵀx = b_A`, and
+/// shifts the multipliers so that `P x + q = N u` still holds.
+///
+/// Steps are taken from `x₀ = −P⁻¹q`, which can be far away (e.g. `P` tiny),
+/// so the accumulated `x` carries an absolute error of order `ε·|x₀|`; this
+/// brings the active rows back to rounding level relative to `|x|`. With
+/// `y = R⁻ᵀ(b_A − Nᵀx)`: `Δx = J₁ y` and, since `P J₁ = N R⁻¹`, `Δu = R⁻¹ y`.
+/// Skipped when every residual is at most `skip_tol·max(1, |b̂ᵢ|)`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn refine(
+    n: usize,
+    nq: usize,
+    skip_tol: f64,
+    a_hat: &[f64],
+    b_hat: &[f64],
+    active: &[usize],
+    r: &[f64],
+    j: &[f64],
+    x: &mut [f64],
+    u: &mut [f64],
+    y: &mut [f64],
+    du: &mut [f64],
+) {
+    // Skip when every residual is far below the feasibility tolerance.
+    let mut needed = false;
+    for c in 0..nq {
+        let i = active[c];
+        let res = b_hat[i] - dot(&a_hat[i * n..i * n + n], x);
+        y[c] = res;
+        needed |= res.abs() > skip_tol * b_hat[i].abs().max(1.0);
+    }
+    if !needed {
+        return;
+    }
+    // Rᵀ y = res (forward substitution; R is column-major upper triangular).
+    for c in 0..nq {
+        let col = &r[c * n..c * n + c];
+        let s = y[c] - dot(col, &y[..c]);
+        y[c] = s / r[c * n + c];
+    }
+    for c in 0..nq {
+        let yc = y[c];
+        for (xi, &jic) in x.iter_mut().zip(&j[c * n..c * n + n]) {
+            *xi += yc * jic;
+        }
+    }
+    // du = R⁻¹ y (back substitution).
+    du[..nq].copy_from_slice(&y[..nq]);
+    for c in (0..nq).rev() {
+        let v = du[c] / r[c * n + c];
+        du[c] = v;
+        for (dk, &rc) in du[..c].iter_mut().zip(&r[c * n..c * n + c]) {
+            *dk -= rc * v;
+        }
+    }
+    for (uc, &dc) in u[..nq].iter_mut().zip(&du[..nq]) {
+        *uc = (*uc + dc).max(0.0);
+    }
+}
+
+/// Normalises an unusual row `i` (non-finite entry, zero row, sum of squares
+/// out of range, or `b̂` overflowing) into `out`. Returns
+/// `(‖a‖, b̂, threshold, row can never hold)`.
+#[cold]
+#[inline(never)]
+fn normalize_row_slow(
+    row: &[f64],
+    bi: f64,
+    tol: f64,
+    i: usize,
+    out: &mut [f64],
+) -> Result<(f64, f64, f64, bool), QpError> {
+    if let Some(k) = first_non_finite(row) {
+        return Err(QpError::NonFinite {
+            name: "a",
+            index: i * row.len() + k,
+        });
+    }
+    let amax = row.iter().fold(0.0f64, |acc, v| acc.max(v.abs()));
+    if amax == 0.0 {
+        out.fill(0.0);
+        return Ok((0.0, bi, f64::NEG_INFINITY, bi > tol));
+    }
+    // Scale by max |a_ij| first so that the sum of squares can neither
+    // overflow nor underflow.
+    let mut ss = 0.0;
+    for &v in row {
+        ss += (v / amax) * (v / amax);
+    }
+    let s = ss.sqrt();
+    for (o, &v) in out.iter_mut().zip(row) {
+        *o = (v / amax) / s;
+    }
+    let bh = (bi / amax) / s;
+    Ok(if bh == f64::INFINITY {
+        // Would need |x| beyond the f64 range.
+        (amax * s, bh, f64::NEG_INFINITY, true)
+    } else if bh == f64::NEG_INFINITY {
+        // Always satisfied.
+        (amax * s, bh, f64::NEG_INFINITY, false)
+    } else {
+        (amax * s, bh, threshold(bh, tol), false)
+    })
 }
 
 #[inline(always)]
@@ -1259,6 +1461,15 @@ mod tests {
         assert!(s.infeasibility_certificate().is_none());
         let (r, _) = solve_dense(&[1.0], &[0.0], &[1e-300], &[-1e10]);
         assert_eq!(r, Ok(QpStatus::Solved));
+    }
+
+    #[test]
+    fn overflow_is_an_error() {
+        let (r, _) = solve_dense(&[1e-300], &[1e10], &[], &[]);
+        assert_eq!(r, Err(QpError::Overflow { iterations: 0 }));
+        let mut s = QpSolver::new(1, 0);
+        let r = s.solve(&QpProblem::diagonal(&[1e-300], &[-1e10], &[], &[]));
+        assert!(matches!(r, Err(QpError::Overflow { .. })));
     }
 
     #[test]
