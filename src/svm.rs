@@ -67,38 +67,52 @@
 //!
 //! A dense `n × n` kernel matrix is never formed. Since `k(y, z) = φ(y)·φ(z)`
 //! the solver keeps `w = Σ a_i y_i φ(s_i)` (the constant coordinate of `φ`
-//! is dropped internally: it contributes `k1² Σ a_i y_i = 0` on the
-//! feasible set), so one dual gradient entry costs `O(dim φ)` instead of
-//! `O(n d)`. Training then runs in two phases:
+//! is dropped internally: it only contributes `k1² Σ a_i y_i`, which is 0 on
+//! the feasible set), so one dual gradient entry costs `O(dim φ)` instead of
+//! `O(n d)`. Training runs in two phases:
 //!
-//! 1. **Warm start (primal Newton).** The primal has only `dim φ` unknowns
-//!    (14 + bias for `d = 4`). The hinge is replaced by its quadratically
-//!    smoothed (Huber) version of width `h` and the smooth primal is
-//!    minimised by a damped Newton method with an exact line search, with a
-//!    continuation `h = 2, 0.5, …, ≈1e-3`. A Newton step costs one `O(n·dim φ²)`
-//!    pass. This places almost every sample on the correct side of the
-//!    margin: the smoothed dual `a_i = C_i·clamp((1 − m_i)/h, 0, 1)` (with
-//!    `m_i = y_i(w·x_i + b0)`) is feasible after an exact repair of
-//!    `Σ a_i y_i = 0`.
-//! 2. **Exact dual polish (SMO).** Samples whose margin is far from 1 are
-//!    fixed at their bound (`0` or `C_i`); the rest form a small working set on
-//!    which libsvm's SMO with second-order working-set selection (Fan, Chen
-//!    and Lin, 2005) runs, gradients computed on demand from `w`. Afterwards
-//!    the KKT condition is checked on all `n` samples; violators join the
-//!    working set and SMO resumes, until the criterion above holds
-//!    globally. This is libsvm's shrinking/unshrinking with a much better
-//!    initial guess, so the returned multipliers are a genuine feasible dual
-//!    solution.
+//! 1. **Warm start: Newton on the smoothed primal.** The primal has only
+//!    `dim φ` unknowns (14 + bias for `d = 4`). The hinge is replaced by its
+//!    Huber smoothing of width `h`,
+//!    `ℓ_h(m) = 0 (m ≥ 1), (1−m)²/(2h) (1−h < m < 1), 1−m−h/2 (m ≤ 1−h)`,
+//!    and `½‖w‖² + Σ C_i ℓ_h(m_i)` is minimised by Newton steps (Jacobi-scaled
+//!    Cholesky of the 15 × 15 system, exact line search on the convex
+//!    piecewise-quadratic 1-D restriction), continuing `h = 2, 2/5, 2/25, …`
+//!    down to `h = tol/10`. The smoothed problem is the dual with an added
+//!    `Σ h a_i²/(2 C_i)`, and its multipliers `a_i = C_i clamp((1 − m_i)/h, 0, 1)`
+//!    violate libsvm's criterion by at most about `2h`, so at `h = tol/10`
+//!    they already satisfy it. Each Newton step is one `O(n·dim φ²)` pass
+//!    (only over samples inside the smoothing zone) plus `O(n)` line-search
+//!    passes; 40–65 steps in total on the data below.
+//! 2. **Exact dual polish: SMO on a working set.** Samples with
+//!    `|m_i − 1| ≥ max(4h, 0.05)` stay at their bound (`0` or `C_i`); the rest
+//!    (about 2 % of the samples) form the working set, `Σ a_i y_i = 0` is
+//!    restored exactly, and libsvm's SMO with second-order working-set
+//!    selection (WSS2 of Fan, Chen and Lin, 2005) runs on it, gradients
+//!    computed on demand from `w`. Then the criterion is checked on all `n`
+//!    samples; violators join the working set and SMO resumes, until it
+//!    holds globally. This is libsvm's shrinking/unshrinking with a far
+//!    better starting point, so the returned multipliers are a genuine
+//!    feasible dual solution whatever the warm start achieved (with
+//!    `warm_start = false` the same code is plain SMO from `a = 0`).
 //!
-//! Measured on the class-balanced robot-like data (d = 4), cold SMO (the
-//! same polish started from `a = 0` with every sample in the working set,
-//! `warm_start = false`) costs `O(n·dim φ)` per iteration and needs a number
-//! of iterations growing with `n`, which is already too slow at 20,000
-//! samples, while the warm-started method fits 100,000 samples well within
-//! the 10 s budget; see the crate's comparison report for the numbers.
-//! Exact Newton on the *non*-smooth primal is not used directly because the
-//! bias makes the piecewise Hessian singular off the margin set; the
-//! smoothed problem is only a guide, never the returned answer.
+//! Why: measured on the class-balanced robot-like data (d = 4), plain SMO
+//! needs as many iterations as libsvm (530,327 vs libsvm's 506,595 at
+//! n = 2,000) and each costs `O(n·dim φ)` without libsvm's kernel cache and
+//! shrinking — 12 s at n = 2,000, hopeless at 100,000 (libsvm itself takes
+//! 46 s at 20,000 and most of an hour at 100,000). SMO's slow tail comes
+//! from the ill-conditioning of this kernel on raw features (kernel values
+//! near 2·10⁴); a Newton method in the 15-dimensional primal does not care.
+//! With the warm start the polish needs 0–20 SMO iterations and a fit takes
+//! about 0.01 s / 0.1 s / 0.35 s at n = 2,000 / 20,000 / 100,000 on one core
+//! (peak memory ≈ 25 MB at 100,000), with a relative duality gap `(P − D)/P`
+//! of 6·10⁻⁷ / 4·10⁻⁸ / 1·10⁻⁸. Against scikit-learn's `SVC` with the same
+//! kernel the held-out accuracy differs by at most 0.02 percentage points,
+//! the predictions agree on 99.9–100 % of test points, and both the primal
+//! (lower) and the dual (higher) objective are better than libsvm's. Exact
+//! Newton on the *non*-smooth primal is not used because the bias has no
+//! curvature off the margin set; the smoothed problem is only a guide, never
+//! the returned answer.
 //!
 //! # Determinism
 //!
@@ -159,6 +173,13 @@ pub enum SvmError {
         index: usize,
         /// The offending label.
         value: f64,
+    },
+    /// A sample is so large that its feature map `φ` (squares and products of
+    /// components) overflows `f64`.
+    #[error("sample {index} is too large: its degree-2 features overflow f64")]
+    FeatureOverflow {
+        /// Sample (row) index.
+        index: usize,
     },
     /// All labels are equal, so there is nothing to separate.
     #[error("only one class present: every label is {label}")]
@@ -291,7 +312,8 @@ pub struct FitInfo {
     pub working_set: usize,
     /// Final maximal violation `max_{I_up} β − min_{I_low} β` over all samples.
     pub kkt_violation: f64,
-    /// Primal objective `½‖w‖² + Σ C_i max(0, 1 − y_i H(s_i))` at the result.
+    /// Primal objective `½‖w‖² + Σ C_i max(0, 1 − y_i (w·φ(s_i) + b0))` at
+    /// the returned `w = Σ a_i y_i φ(s_i)` and `b0`.
     pub primal_objective: f64,
     /// Dual objective `Σ a_i − ½‖w‖²` at the result (`≤` the optimum `≤`
     /// `primal_objective`).
@@ -634,8 +656,11 @@ pub fn fit(
 
     let p = feature_dim(d) - 1;
     let mut x = Vec::with_capacity(n * p);
-    for z in samples.chunks_exact(d) {
+    for (index, z) in samples.chunks_exact(d).enumerate() {
         push_features(z, params.k1, params.k2, &mut x);
+        if !x[index * p..].iter().all(|v| v.is_finite()) {
+            return Err(SvmError::FeatureOverflow { index });
+        }
     }
     let cap = labels
         .iter()
@@ -766,7 +791,7 @@ impl<'a> DualSolver<'a> {
     /// Newton warm start; the working set is the band `|m_i − 1| < δ`.
     fn warm_start(&mut self) {
         let data = self.data;
-        let newton = newton(data, self.tol / 10.0);
+        let newton = newton(data, self.tol / 10.0, self.tol);
         self.newton_iterations = newton.iterations;
         if !newton.theta.iter().all(|v| v.is_finite()) {
             self.cold_start();
@@ -776,10 +801,7 @@ impl<'a> DualSolver<'a> {
         let mut m = vec![0.0; data.n];
         margins(data, &newton.theta, &mut m);
         let band = (4.0 * h).max(0.05);
-        for (i, &mi) in m.iter().enumerate() {
-            // Smoothed dual: a_i = C_i clamp((1 − m_i) / h, 0, 1).
-            self.a[i] = data.cap[i] * ((1.0 - mi) / h).clamp(0.0, 1.0);
-        }
+        self.a = smoothed_dual(data, &m, h);
         for (i, &mi) in m.iter().enumerate() {
             if (mi - 1.0).abs() < band {
                 self.add(i);
@@ -836,12 +858,12 @@ impl<'a> DualSolver<'a> {
             // Fresh w (no drift from the incremental SMO updates).
             self.w = data.combine(&self.signed_alpha());
             self.global_check();
-            if exit != StopReason::Converged {
-                self.stop = exit;
-                return;
-            }
             if self.gmax - self.gmin < self.tol {
                 self.stop = StopReason::Converged;
+                return;
+            }
+            if exit != StopReason::Converged {
+                self.stop = exit;
                 return;
             }
             if self.rounds >= MAX_ROUNDS {
@@ -1166,6 +1188,9 @@ const H_FACTOR: f64 = 5.0;
 const NEWTON_MAX_PER_LEVEL: usize = 30;
 /// Newton steps at the final width at most.
 const NEWTON_MAX_FINAL: usize = 100;
+/// Floor of the bias curvature in the Newton system, relative to `Σ C_i / h`
+/// (the curvature if every sample were in the smoothing zone).
+const BIAS_CURVATURE_FLOOR: f64 = 1e-6;
 
 /// Result of the warm start.
 struct NewtonResult {
@@ -1180,7 +1205,7 @@ struct NewtonResult {
 /// Minimises the Huber-smoothed primal `½‖w‖² + Σ C_i ℓ_h(y_i(w·x_i + b))`
 /// for `h = 2, 2/5, …` down to `h_final` by damped Newton steps with an exact
 /// line search, each width warm-started from the previous one.
-fn newton(data: &Data, h_final: f64) -> NewtonResult {
+fn newton(data: &Data, h_final: f64, tol: f64) -> NewtonResult {
     let p = data.p;
     let q = p + 1;
     let mut theta = vec![0.0; q];
@@ -1196,10 +1221,11 @@ fn newton(data: &Data, h_final: f64) -> NewtonResult {
     }
     let levels = schedule.len();
     for (level, &h) in schedule.iter().enumerate() {
-        let max_steps = if level + 1 == levels {
-            NEWTON_MAX_FINAL
+        let last_level = level + 1 == levels;
+        let (max_steps, floor) = if last_level {
+            (NEWTON_MAX_FINAL, 1e-15)
         } else {
-            NEWTON_MAX_PER_LEVEL
+            (NEWTON_MAX_PER_LEVEL, 1e-10)
         };
         for _ in 0..max_steps {
             margins(data, &theta, &mut m);
@@ -1207,8 +1233,15 @@ fn newton(data: &Data, h_final: f64) -> NewtonResult {
             let Some(dir) = solve_spd(&hess, &g, q) else {
                 break;
             };
+            // Newton decrement gᵀ H⁻¹ g.
             let dec = -dot(&g, &dir);
-            if dec.is_nan() || dec <= 1e-12 * obj.abs().max(1.0) {
+            let scale = obj.abs().max(1.0);
+            if dec.is_nan() || dec <= floor * scale {
+                break;
+            }
+            // At the final width stop as soon as the smoothed dual meets the
+            // KKT tolerance with margin (the SMO polish then has nothing to do).
+            if last_level && dec <= 1e-6 * scale && induced_violation(data, &m, h) < 0.5 * tol {
                 break;
             }
             margins(data, &dir, &mut delta);
@@ -1224,9 +1257,41 @@ fn newton(data: &Data, h_final: f64) -> NewtonResult {
     }
     NewtonResult {
         theta,
-        h: h_final.min(H_START),
+        h: schedule[levels - 1],
         iterations,
     }
+}
+
+/// Smoothed dual `a_i = C_i clamp((1 − m_i) / h, 0, 1)` (the multipliers of
+/// the Huber-smoothed primal at margins `m`).
+fn smoothed_dual(data: &Data, m: &[f64], h: f64) -> Vec<f64> {
+    m.iter()
+        .zip(&data.cap)
+        .map(|(&mi, &c)| c * ((1.0 - mi) / h).clamp(0.0, 1.0))
+        .collect()
+}
+
+/// libsvm's maximal violation `max_{I_up} β − min_{I_low} β` of the smoothed
+/// dual at margins `m`, with `w` recomputed from it.
+fn induced_violation(data: &Data, m: &[f64], h: f64) -> f64 {
+    let a = smoothed_dual(data, m, h);
+    let coef: Vec<f64> = a.iter().zip(&data.y).map(|(a, y)| a * y).collect();
+    let w = data.combine(&coef);
+    let mut f = vec![0.0; data.n];
+    data.scores(&w, &mut f);
+    let mut gmax = f64::NEG_INFINITY;
+    let mut gmin = f64::INFINITY;
+    for (i, fi) in f.iter().enumerate() {
+        let (y, a, c) = (data.y[i], a[i], data.cap[i]);
+        let b = y - fi;
+        if in_up(y, a, c) {
+            gmax = gmax.max(b);
+        }
+        if in_low(y, a, c) {
+            gmin = gmin.min(b);
+        }
+    }
+    gmax - gmin
 }
 
 /// Objective, gradient and Hessian (`q × q`, row-major) of the smoothed
@@ -1274,6 +1339,12 @@ fn newton_system(data: &Data, theta: &[f64], m: &[f64], h: f64) -> (f64, Vec<f64
         g[a] += theta[a];
         hess[a * q + a] += 1.0;
     }
+    // Curvature floor for the unregularised bias: an (almost) empty smoothing
+    // zone gives b no curvature and the Newton step in b explodes. The floor
+    // is far below one zone sample's curvature C_i/h, so it only acts then.
+    let total_c: f64 = data.cap.iter().sum();
+    let hb = &mut hess[p * q + p];
+    *hb = hb.max(BIAS_CURVATURE_FLOOR * total_c / h);
     (obj, g, hess)
 }
 
@@ -1302,7 +1373,9 @@ fn margins(data: &Data, theta: &[f64], m: &mut [f64]) {
 }
 
 /// Minimises `φ(t) = P_h(θ + t d)` (convex, piecewise quadratic) by a
-/// safeguarded Newton iteration on `φ'`.
+/// safeguarded Newton iteration on `φ'`, then makes sure that `φ` really
+/// decreased (halving `t` if round-off says otherwise). Returns 0 if no
+/// decrease was found.
 fn line_search(
     data: &Data,
     theta: &[f64],
@@ -1313,38 +1386,47 @@ fn line_search(
     slope0: f64,
 ) -> f64 {
     let p = data.p;
-    let wd = dot(&theta[..p], &dir[..p]);
-    let dd = dot(&dir[..p], &dir[..p]);
-    let deriv = |t: f64| -> (f64, f64) {
+    // (φ(t), φ'(t), φ''(t)).
+    let eval = |t: f64| -> (f64, f64, f64) {
         let parts = chunked(data.n, |r| {
-            let mut d1 = 0.0;
-            let mut d2 = 0.0;
+            let (mut f, mut d1, mut d2) = (0.0, 0.0, 0.0);
             for i in r {
-                let (_, dl) = huber(m[i] + t * delta[i], h);
+                let (l, dl) = huber(m[i] + t * delta[i], h);
                 if dl != 0.0 {
                     let c = data.cap[i];
+                    f += c * l;
                     d1 += c * dl * delta[i];
                     if dl > -1.0 {
                         d2 += c / h * delta[i] * delta[i];
                     }
                 }
             }
-            (d1, d2)
+            (f, d1, d2)
         });
-        let (mut d1, mut d2) = (wd + t * dd, dd);
-        for (a, b) in parts {
-            d1 += a;
-            d2 += b;
+        let (mut f, mut d1, mut d2) = (0.0, 0.0, 0.0);
+        for (tw, dw) in theta[..p].iter().zip(&dir[..p]) {
+            let v = tw + t * dw;
+            f += 0.5 * v * v;
+            d1 += v * dw;
+            d2 += dw * dw;
         }
-        (d1, d2)
+        for (a, b, c) in parts {
+            f += a;
+            d1 += b;
+            d2 += c;
+        }
+        (f, d1, d2)
     };
+    let (f0, _, _) = eval(0.0);
     let tol = 1e-10 * slope0.abs();
     let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
     let mut t = 1.0;
+    let mut f_t = f64::INFINITY;
     for _ in 0..60 {
-        let (d1, d2) = deriv(t);
+        let (f, d1, d2) = eval(t);
+        f_t = f;
         if d1.abs() <= tol {
-            return t;
+            break;
         }
         if d1 < 0.0 {
             lo = t;
@@ -1356,32 +1438,62 @@ fn line_search(
             if next.is_nan() || next <= lo {
                 next = 2.0 * lo.max(t);
             }
-        } else if !(next > lo && next < hi) {
+        } else if next.is_nan() || next <= lo || next >= hi {
             next = 0.5 * (lo + hi);
         }
         if hi.is_finite() && hi - lo <= 1e-14 * hi {
             break;
         }
         t = next;
+        f_t = f64::INFINITY;
     }
-    if lo > 0.0 { lo } else { t }
+    if f_t <= f0 {
+        return t;
+    }
+    // Round-off: the located minimiser does not decrease φ; backtrack.
+    let mut t = if lo > 0.0 { lo } else { t };
+    for _ in 0..40 {
+        if eval(t).0 < f0 {
+            return t;
+        }
+        t *= 0.5;
+    }
+    0.0
 }
 
 /// Solves `A x = −g` for symmetric positive (semi)definite `A` (`q × q`,
-/// row-major) by Cholesky with a small diagonal shift for robustness.
+/// row-major): Cholesky of the Jacobi-scaled matrix `D A D`
+/// (`D = diag(A)^{-1/2}`), with a tiny diagonal shift if needed and one step
+/// of iterative refinement.
 fn solve_spd(a: &[f64], g: &[f64], q: usize) -> Option<Vec<f64>> {
-    let scale = (0..q).map(|i| a[i * q + i]).fold(0.0f64, f64::max).max(1.0);
-    let mut shift = 1e-12 * scale;
-    for _ in 0..8 {
-        if let Some(x) = cholesky_solve(a, g, q, shift) {
-            return Some(x);
+    let dsc: Vec<f64> = (0..q)
+        .map(|i| {
+            let v = a[i * q + i];
+            if v > 0.0 { 1.0 / v.sqrt() } else { 1.0 }
+        })
+        .collect();
+    let scaled: Vec<f64> = (0..q * q).map(|k| a[k] * dsc[k / q] * dsc[k % q]).collect();
+    let mut shift = 1e-14;
+    for _ in 0..10 {
+        if let Some(l) = cholesky(&scaled, q, shift) {
+            let rhs: Vec<f64> = g.iter().zip(&dsc).map(|(gv, dv)| -gv * dv).collect();
+            let mut y = cholesky_apply(&l, &rhs, q);
+            // One refinement step on the scaled system.
+            let res: Vec<f64> = (0..q)
+                .map(|i| rhs[i] - dot(&scaled[i * q..(i + 1) * q], &y))
+                .collect();
+            for (yv, cv) in y.iter_mut().zip(cholesky_apply(&l, &res, q)) {
+                *yv += cv;
+            }
+            return Some(y.iter().zip(&dsc).map(|(yv, dv)| yv * dv).collect());
         }
         shift *= 100.0;
     }
     None
 }
 
-fn cholesky_solve(a: &[f64], g: &[f64], q: usize, shift: f64) -> Option<Vec<f64>> {
+/// Lower Cholesky factor of `A + shift·I`, or `None` if not positive definite.
+fn cholesky(a: &[f64], q: usize, shift: f64) -> Option<Vec<f64>> {
     let mut l = vec![0.0; q * q];
     for i in 0..q {
         for j in 0..=i {
@@ -1402,9 +1514,14 @@ fn cholesky_solve(a: &[f64], g: &[f64], q: usize, shift: f64) -> Option<Vec<f64>
             }
         }
     }
+    Some(l)
+}
+
+/// Solves `L Lᵀ x = rhs`.
+fn cholesky_apply(l: &[f64], rhs: &[f64], q: usize) -> Vec<f64> {
     let mut y = vec![0.0; q];
     for i in 0..q {
-        let mut s = -g[i];
+        let mut s = rhs[i];
         for k in 0..i {
             s -= l[i * q + k] * y[k];
         }
@@ -1418,5 +1535,5 @@ fn cholesky_solve(a: &[f64], g: &[f64], q: usize, shift: f64) -> Option<Vec<f64>
         }
         x[i] = s / l[i * q + i];
     }
-    Some(x)
+    x
 }
