@@ -315,10 +315,10 @@ mod tests {
             let h = Hocbf::new(DiskBarrier { center: [ox, oy], radius: 7.0 }, vec![2.0, 0.5]).unwrap();
             let auto = h.row(&Unicycle, &[x, y, th, v]).unwrap();
             let closed = circle_row(&[x, y, th, v], [ox, oy], 7.0, 2.0, 0.5).unwrap();
-            let scale = 1.0 + closed.c.abs();
-            prop_assert!((auto.a[0] - closed.a[0]).abs() < 1e-12 * (1.0 + closed.a[0].abs()));
-            prop_assert!((auto.a[1] - closed.a[1]).abs() < 1e-12 * (1.0 + closed.a[1].abs()));
-            prop_assert!((auto.c - closed.c).abs() < 1e-12 * scale);
+            let scale = 1.0 + closed.row.c.abs();
+            prop_assert!((auto.a[0] - closed.row.a[0]).abs() < 1e-12 * (1.0 + closed.row.a[0].abs()));
+            prop_assert!((auto.a[1] - closed.row.a[1]).abs() < 1e-12 * (1.0 + closed.row.a[1].abs()));
+            prop_assert!((auto.c - closed.row.c).abs() < 1e-12 * scale);
             prop_assert!((auto.psi[1] - closed.psi1).abs() < 1e-12 * (1.0 + closed.psi1.abs()));
         }
     }
