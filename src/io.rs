@@ -73,14 +73,23 @@ pub fn parse_numeric_csv(text: &str, header: &[&str], source_name: &str) -> Resu
         message,
     };
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, first) = lines
+    let (first_index, first) = lines
         .next()
         .ok_or_else(|| err(1, format!("empty input: expected a header `{}`", header.join(","))))?;
-    let got: Vec<&str> = first.split(',').map(str::trim).collect();
+    let got: Vec<&str> = first.trim_start_matches('\u{feff}').split(',').map(str::trim).collect();
     if got != header {
+        let missing: Vec<&str> = header.iter().filter(|h| !got.contains(h)).copied().collect();
+        let extra: Vec<&str> = got.iter().filter(|g| !header.contains(g)).copied().collect();
+        let mut detail = String::new();
+        if !missing.is_empty() {
+            detail.push_str(&format!("; missing column(s) `{}`", missing.join("`, `")));
+        }
+        if !extra.is_empty() {
+            detail.push_str(&format!("; unknown column(s) `{}`", extra.join("`, `")));
+        }
         return Err(err(
-            1,
-            format!("header is `{}`, expected `{}`", got.join(","), header.join(",")),
+            first_index + 1,
+            format!("header is `{}`, expected `{}`{detail}", got.join(","), header.join(",")),
         ));
     }
     let mut rows = Vec::new();

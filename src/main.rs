@@ -207,8 +207,8 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
 }
 
 fn run_label(args: LabelArgs) -> Result<()> {
-    if args.horizon == 0 {
-        bail!("--horizon must be at least 1");
+    if args.horizon == 0 || args.horizon > 1_000_000 {
+        bail!("--horizon must be in 1..=1000000, got {}", args.horizon);
     }
     let scenario = Scenario::load(&args.scenario)?;
     let mut setting = LabelSetting::from_scenario(&scenario, Some(args.horizon))?;
@@ -287,8 +287,8 @@ fn run_train(args: TrainArgs) -> Result<()> {
 }
 
 fn run_evaluate(args: EvaluateArgs) -> Result<()> {
-    if args.samples == 0 {
-        bail!("--samples must be at least 1");
+    if args.samples == 0 || args.samples > 10_000_000 {
+        bail!("--samples must be in 1..=10000000, got {}", args.samples);
     }
     let scenario = Scenario::load(&args.scenario)?;
     let mut setting = LabelSetting::from_scenario(&scenario, None)?;
@@ -301,8 +301,8 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    if threads == Some(0) {
-        bail!("--threads must be at least 1");
+    if let Some(n @ (0 | 1025..)) = threads {
+        bail!("--threads must be in 1..=1024, got {n}");
     }
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
@@ -322,7 +322,15 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            // Library errors already print their cause; show each link of the chain once.
+            let mut message = String::new();
+            for cause in e.chain().map(|c| c.to_string()) {
+                if !message.contains(&cause) {
+                    message.push_str(if message.is_empty() { "" } else { ": " });
+                    message.push_str(&cause);
+                }
+            }
+            eprintln!("error: {message}");
             ExitCode::FAILURE
         }
     }

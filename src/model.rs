@@ -81,6 +81,9 @@ pub struct ModelFile {
     pub table: Vec<IterationRow>,
     /// Final evaluation.
     pub evaluation: Evaluation,
+    /// Where it was loaded from (not part of the file).
+    #[serde(skip)]
+    pub source_name: String,
 }
 
 /// Errors loading a model file.
@@ -131,7 +134,10 @@ impl ModelFile {
             message: e.to_string(),
         })?;
         model.validate(path)?;
-        Ok(model)
+        Ok(ModelFile {
+            source_name: path.to_owned(),
+            ..model
+        })
     }
 
     fn validate(&self, path: &str) -> Result<(), ModelError> {
@@ -152,11 +158,40 @@ impl ModelFile {
         if self.kernel.kind != "poly2" {
             return Err(bad("kernel.kind", format!("`{}`, expected `poly2`", self.kernel.kind)));
         }
+        let finite = |field: &str, v: f64| {
+            if v.is_finite() {
+                Ok(())
+            } else {
+                Err(bad(field, format!("{v}, expected a finite number")))
+            }
+        };
+        finite("kernel.k1", self.kernel.k1)?;
+        finite("kernel.k2", self.kernel.k2)?;
+        finite("reference[0]", self.reference[0])?;
+        finite("reference[1]", self.reference[1])?;
+        if self.horizon == 0 {
+            return Err(bad("horizon", "0, expected at least 1".into()));
+        }
+        if self.obstacle_type.disks.is_empty() {
+            return Err(bad("type.disks", "[], expected at least one disk".into()));
+        }
+        for (k, d) in self.obstacle_type.disks.iter().enumerate() {
+            finite(&format!("type.disks[{k}].offset[0]"), d.offset[0])?;
+            finite(&format!("type.disks[{k}].offset[1]"), d.offset[1])?;
+            if !(d.radius.is_finite() && d.radius > 0.0) {
+                return Err(bad(&format!("type.disks[{k}].radius"), format!("{}, expected a positive number", d.radius)));
+            }
+        }
+        self.settings.validate().map_err(|e| bad("settings", e.to_string()))?;
         for (i, s) in self.surfaces.iter().enumerate() {
             let q = &s.quadratic;
-            let finite = q.q_mat.iter().flatten().chain(q.q_vec.iter()).all(|v| v.is_finite()) && q.c.is_finite();
-            if !finite {
+            let all_finite = q.q_mat.iter().flatten().chain(q.q_vec.iter()).all(|v| v.is_finite()) && q.c.is_finite();
+            if !all_finite {
                 return Err(bad(&format!("surfaces[{i}].quadratic"), "contains a non-finite number".into()));
+            }
+            finite(&format!("surfaces[{i}].b0"), s.b0)?;
+            if let Some(k) = s.dual_coef.iter().position(|v| !v.is_finite()) {
+                return Err(bad(&format!("surfaces[{i}].dual_coef[{k}]"), "expected a finite number".into()));
             }
             if !(s.p_h.is_finite() && s.p_h > 0.0) {
                 return Err(bad(&format!("surfaces[{i}].p_h"), format!("{} must be positive", s.p_h)));
@@ -184,12 +219,13 @@ impl ModelFile {
             .iter()
             .position(|t| t.disks == self.obstacle_type.disks)
             .ok_or_else(|| ModelError::Invalid {
-                path: self.scenario.clone(),
+                path: if self.source_name.is_empty() { "model".into() } else { self.source_name.clone() },
                 field: "type".into(),
                 message: format!(
-                    "the model's type `{}` ({} disks) matches no type of scenario `{}`",
+                    "the model's type `{}` ({} disks, trained on scenario `{}`) matches no type of scenario `{}` (same disks expected)",
                     self.obstacle_type.name,
                     self.obstacle_type.disks.len(),
+                    self.scenario,
                     scenario.name
                 ),
             })?;
@@ -264,5 +300,6 @@ pub fn model_file(
         surfaces,
         table: trained.table.clone(),
         evaluation: trained.evaluation.clone(),
+        source_name: String::new(),
     })
 }

@@ -25,6 +25,16 @@ pub const BUILTIN: &[(&str, &str)] = &[
     ),
 ];
 
+/// Largest magnitude accepted for any number of a scenario (lengths, times,
+/// gains, angles): beyond it products in the rows and figures overflow.
+pub const MAX_MAGNITUDE: f64 = 1e9;
+
+/// Largest number of simulation steps `t_f / dt`.
+pub const MAX_STEPS: f64 = 1e7;
+
+/// Largest sample count or iteration count of `[training.learning]`.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
 /// Errors loading or validating a scenario.
 #[derive(Debug, Error)]
 pub enum ScenarioError {
@@ -241,10 +251,10 @@ impl Scenario {
     /// Checks every number and reference; errors name the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let finite = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if v.is_finite() {
+            if v.is_finite() && v.abs() <= MAX_MAGNITUDE {
                 Ok(())
             } else {
-                Err(self.invalid(field, v, "a finite number"))
+                Err(self.invalid(field, format!("{v:?}"), "a finite number of magnitude at most 1e9"))
             }
         };
         let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
@@ -280,6 +290,9 @@ impl Scenario {
         if self.t_f < self.dt {
             return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
         }
+        if self.t_f / self.dt > MAX_STEPS {
+            return Err(self.invalid("t_f", self.t_f, "at most 1e7 steps of dt (t_f / dt <= 1e7)"));
+        }
         for (i, v) in self.start.iter().enumerate() {
             finite(&format!("start[{i}]"), *v)?;
         }
@@ -293,6 +306,14 @@ impl Scenario {
         if self.limits.v_min >= self.limits.v_max {
             return Err(self.invalid("limits.v_min", self.limits.v_min, "below limits.v_max"));
         }
+        let speed = |field: &str, v: f64| -> Result<(), ScenarioError> {
+            if (self.limits.v_min..=self.limits.v_max).contains(&v) {
+                Ok(())
+            } else {
+                Err(self.invalid(field, v, "a speed within [limits.v_min, limits.v_max]"))
+            }
+        };
+        speed("start[3]", self.start[3])?;
         let g = &self.gains;
         for (field, v) in [
             ("gains.p1", g.p1),
@@ -347,10 +368,22 @@ impl Scenario {
             finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
         }
         for (i, c) in self.cases.iter().enumerate() {
+            let file_safe = c.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+            if c.name.is_empty() || !file_safe {
+                return Err(self.invalid(
+                    &format!("cases[{i}].name"),
+                    format!("{:?}", c.name),
+                    "a non-empty name of letters, digits, '-' and '_' (it names trajectory_<name>.csv)",
+                ));
+            }
+            if self.cases[..i].iter().any(|o| o.name == c.name) {
+                return Err(self.invalid(&format!("cases[{i}].name"), format!("{:?}", c.name), "a unique case name"));
+            }
             if let Some(st) = c.start {
                 for (k, v) in st.iter().enumerate() {
                     finite(&format!("cases[{i}].start[{k}]"), *v)?;
                 }
+                speed(&format!("cases[{i}].start[3]"), st[3])?;
             }
             finite(&format!("cases[{i}].destination[0]"), c.destination[0])?;
             finite(&format!("cases[{i}].destination[1]"), c.destination[1])?;
@@ -370,12 +403,31 @@ impl Scenario {
             non_negative("training.generalization_band[0]", t.generalization_band[0])?;
             interval("training.theta", t.theta)?;
             interval("training.speed", t.speed)?;
+            non_negative("training.speed[0]", t.speed[0])?;
             if let Some(d) = t.destination {
                 finite("training.destination[0]", d[0])?;
                 finite("training.destination[1]", d[1])?;
             }
             if let Some(l) = &t.learning {
                 l.validate().map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
+                let counts = l.schedule.iter().enumerate().flat_map(|(i, c)| {
+                    [
+                        (format!("training.learning.schedule[{i}].rate_samples"), c.rate_samples),
+                        (format!("training.learning.schedule[{i}].train"), c.train),
+                        (format!("training.learning.schedule[{i}].accuracy"), c.accuracy),
+                    ]
+                });
+                let totals = [
+                    ("training.learning.test_samples".to_owned(), l.test_samples),
+                    ("training.learning.generalization_samples".to_owned(), l.generalization_samples),
+                    ("training.learning.max_iterations".to_owned(), l.max_iterations),
+                    ("training.learning.top_up_batches".to_owned(), l.top_up_batches),
+                ];
+                for (field, n) in counts.chain(totals) {
+                    if n > MAX_SAMPLES {
+                        return Err(self.invalid(&field, n, "at most 10000000"));
+                    }
+                }
             }
         }
         Ok(())
