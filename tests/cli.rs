@@ -535,7 +535,7 @@ fn bad_flags_are_rejected() {
             &["train", "robot-regular", "--threads", "x"],
             &["--threads"],
         ),
-        (&["train", "robot-regular", "--seed", "-3"], &["--seed"]),
+        (&["train", "robot-regular", "--seed", "-3"], &["-3"]),
         (
             &["simulate", "robot-regular", "--destination", "1"],
             &["--destination", "X,Y"],
