@@ -78,8 +78,12 @@ fn toml_float(v: f64) -> String {
 }
 
 fn nasty_float() -> impl Strategy<Value = f64> {
+    // Half plausible magnitudes (so mutated scenarios often validate and run), half edge cases.
+    prop_oneof![0.01..100.0f64, edge_float()]
+}
+
+fn edge_float() -> impl Strategy<Value = f64> {
     prop_oneof![
-        8 => 0.01..100.0f64,
         Just(f64::NAN),
         Just(f64::INFINITY),
         Just(f64::NEG_INFINITY),
@@ -195,6 +199,9 @@ proptest! {
     ) {
         let text = mutate(BUILTIN[which].1, &picks);
         if let Ok(s) = Scenario::from_toml(&text, "mutated.toml") {
+            if std::env::var_os("FUZZ_STATS").is_some() {
+                eprintln!("FUZZ_STATS loaded");
+            }
             check_loaded(&s)?;
         }
     }
