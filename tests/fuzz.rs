@@ -206,6 +206,33 @@ proptest! {
         }
     }
 
+    /// Line edits of the built-in scenarios (delete, duplicate, swap, truncate):
+    /// missing and repeated keys and tables, unknown structure.
+    #[test]
+    fn line_edited_builtin_scenarios_load_or_fail_cleanly(
+        which in 0..BUILTIN.len(),
+        edits in proptest::collection::vec((0..4u8, any::<usize>(), any::<usize>()), 1..4),
+    ) {
+        let mut lines: Vec<&str> = BUILTIN[which].1.lines().collect();
+        for (op, a, b) in edits {
+            if lines.is_empty() {
+                break;
+            }
+            let (a, b) = (a % lines.len(), b % lines.len());
+            match op {
+                0 => {
+                    lines.remove(a);
+                }
+                1 => lines.insert(b, lines[a]),
+                2 => lines.swap(a, b),
+                _ => lines.truncate(a),
+            }
+        }
+        if let Ok(s) = Scenario::from_toml(&lines.join("\n"), "edited.toml") {
+            check_loaded(&s)?;
+        }
+    }
+
     /// Mutations of the numbers of a model file never panic the loader.
     #[test]
     fn mutated_model_never_panics(picks in proptest::collection::vec((any::<usize>(), nasty_float()), 1..6)) {
