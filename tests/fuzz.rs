@@ -8,6 +8,7 @@
 //! that many times.
 
 use std::path::Path;
+use std::sync::OnceLock;
 
 use feasible::io::parse_numeric_csv;
 use feasible::model::ModelFile;
@@ -236,8 +237,7 @@ proptest! {
     /// Mutations of the numbers of a model file never panic the loader.
     #[test]
     fn mutated_model_never_panics(picks in proptest::collection::vec((any::<usize>(), nasty_float()), 1..6)) {
-        let text = std::fs::read_to_string(corpus().join("ok_regular_model.json")).unwrap();
-        let json = mutate(&text, &picks);
+        let json = mutate(fresh_model(), &picks);
         if let Ok(m) = ModelFile::from_json(&json, "mutated.json") {
             let s = Scenario::load("robot-regular").unwrap();
             if let Ok(c) = m.constraint_for(&s) {
@@ -248,6 +248,42 @@ proptest! {
             }
         }
     }
+}
+
+/// A model file written by `feasible train robot-regular` (trained once, so it
+/// always has the current schema).
+fn fresh_model() -> &'static str {
+    static MODEL: OnceLock<String> = OnceLock::new();
+    MODEL.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_feasible"))
+            .current_dir(dir.path())
+            .args([
+                "train",
+                "robot-regular",
+                "--out",
+                "m.json",
+                "--threads",
+                "2",
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        std::fs::read_to_string(dir.path().join("m.json")).unwrap()
+    })
+}
+
+#[test]
+fn fresh_model_loads() {
+    let m = ModelFile::from_json(fresh_model(), "m.json").unwrap();
+    assert!(
+        m.constraint_for(&Scenario::load("robot-regular").unwrap())
+            .is_ok()
+    );
 }
 
 fn corpus() -> &'static Path {
@@ -290,7 +326,7 @@ fn corpus_files_load_or_fail_as_named() {
             }
         }
     }
-    assert!(seen >= 15, "corpus has only {seen} files");
+    assert!(seen >= 14, "corpus has only {seen} files");
 }
 
 #[test]
