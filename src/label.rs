@@ -19,8 +19,8 @@ use rayon::prelude::*;
 
 use crate::barrier::circle_row;
 use crate::controller::{
-    ActiveDisk, ActiveLearned, ControlError, ControllerSettings, QpOutcome, Quadratic4,
-    RobotController, static_features,
+    ActiveDisk, ActiveLearned, ControlError, ControllerSettings, FeatureMap, QpOutcome, Quadratic4,
+    RobotController,
 };
 use crate::scenario::{Scenario, ScenarioError, TrainingSpec, type_disks_at};
 use crate::system::{RobotState, unicycle_exact_step};
@@ -64,6 +64,8 @@ pub struct LabelSetting {
     pub horizon: usize,
     /// Learned hypersurfaces in the QP (and in admissibility).
     pub surfaces: Vec<Quadratic4>,
+    /// Features of the learned hypersurfaces.
+    pub features: FeatureMap,
     /// Sampling band (distance to the nearest centre).
     pub band: [f64; 2],
     /// Heading range.
@@ -74,13 +76,20 @@ pub struct LabelSetting {
 
 impl LabelSetting {
     /// The setting of `scenario.training`, with horizon overridden if given.
-    pub fn from_scenario(scenario: &Scenario, horizon: Option<usize>) -> Result<Self, ScenarioError> {
-        let t: &TrainingSpec = scenario.training.as_ref().ok_or_else(|| ScenarioError::Invalid {
-            source_name: scenario.source_name.clone(),
-            field: "training".into(),
-            value: "(absent)".into(),
-            expected: "a [training] table to label or learn with".into(),
-        })?;
+    pub fn from_scenario(
+        scenario: &Scenario,
+        horizon: Option<usize>,
+    ) -> Result<Self, ScenarioError> {
+        let t: &TrainingSpec =
+            scenario
+                .training
+                .as_ref()
+                .ok_or_else(|| ScenarioError::Invalid {
+                    source_name: scenario.source_name.clone(),
+                    field: "training".into(),
+                    value: "(absent)".into(),
+                    expected: "a [training] table to label or learn with".into(),
+                })?;
         let ty = scenario
             .type_index(&t.type_name)
             .map(|i| &scenario.types[i])
@@ -98,6 +107,7 @@ impl LabelSetting {
             dt: scenario.dt,
             horizon: horizon.unwrap_or(t.horizon),
             surfaces: Vec::new(),
+            features: t.features.unwrap_or_default(),
             band: t.band,
             theta: t.theta,
             speed: t.speed,
@@ -123,13 +133,31 @@ impl LabelSetting {
                 return Ok(false);
             }
         }
-        let z = static_features(s, self.reference);
-        Ok(self.surfaces.iter().all(|h| h.value_gradient(&z).0 >= 0.0))
+        Ok(self.inside_surfaces(s))
+    }
+
+    /// Features of world state `s` for the hypersurfaces.
+    pub fn features_of(&self, s: &RobotState) -> [f64; 4] {
+        self.features.features(s, self.reference)
+    }
+
+    /// Features of relative sample `z`.
+    pub fn sample_features(&self, z: &[f64; 4]) -> [f64; 4] {
+        self.features_of(&self.world_state(z))
+    }
+
+    /// `H(z) >= 0` for every surface.
+    pub fn inside_surfaces(&self, s: &RobotState) -> bool {
+        let z = self.features_of(s);
+        self.surfaces.iter().all(|h| h.value_gradient(&z).0 >= 0.0)
     }
 
     /// A controller sized for this setting.
     pub fn controller(&self) -> RobotController {
-        RobotController::new(self.controller.clone(), self.disks.len() + self.surfaces.len())
+        RobotController::new(
+            self.controller.clone(),
+            self.disks.len() + self.surfaces.len(),
+        )
     }
 
     /// Label of relative state `z` at horizon `self.horizon`.
@@ -143,6 +171,7 @@ impl LabelSetting {
             .iter()
             .map(|h| ActiveLearned {
                 h,
+                features: self.features,
                 reference: self.reference,
             })
             .collect();
@@ -229,8 +258,16 @@ mod tests {
             let rows = ctl.hard_rows().to_vec();
             let lp = box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-9);
             // States within 1e-7 of the boundary may differ by tolerance (SPEC §12).
-            let robust = box_lp_feasible(&rows, lim.u1_max, lim.u2_max, -1e-7)
-                == box_lp_feasible(&rows, lim.u1_max, lim.u2_max, 1e-7);
+            let shifted = |delta: f64| -> Vec<crate::barrier::Row> {
+                rows.iter()
+                    .map(|r| crate::barrier::Row {
+                        a: r.a,
+                        c: r.c + delta,
+                    })
+                    .collect()
+            };
+            let robust = box_lp_feasible(&shifted(-1e-7), lim.u1_max, lim.u2_max, 1e-9)
+                == box_lp_feasible(&shifted(1e-7), lim.u1_max, lim.u2_max, 1e-9);
             if !robust {
                 near += 1;
                 continue;

@@ -7,6 +7,20 @@
 //! class-balanced training set, measure its accuracy on a class-balanced
 //! held-out set, and add its hypersurface. The final model is then tested in
 //! band (infeasibility rate), out of band (generalization) and for coverage.
+//!
+//! Choices the paper leaves open, decided by measurement on robot-regular
+//! (training seeds 1–3, destinations a–h, sensor seeds 0–2):
+//! - **Replace, keeping old negatives** ([`Combine::Replace`], `keep_negatives`):
+//!   the literal loop (surfaces joined, each trained on its own iteration's
+//!   samples only) ended with coverage 0.22–0.49 and a non-monotone rate, and
+//!   7/24 closed-loop successes. A state infeasible with fewer rows stays
+//!   infeasible with more (horizon 1), so every earlier negative remains a valid
+//!   training point for the surface that replaces the old one.
+//! - **Top-up sampling**: a class short of the training counts is filled from
+//!   extra batches (the paper's Table I trains on 0.8k and 0.6k samples in
+//!   iterations 2–3, which 10k/60k band samples at rates 0.05/0.006 cannot fill
+//!   class-balanced otherwise). The table's rate always uses the first batch.
+//! - **Balanced classes, equal weights, `C = 10`** (see [`LearnSettings::svm`]).
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
@@ -43,7 +57,8 @@ pub struct IterationCounts {
 pub struct LearnSettings {
     /// Stop when the infeasibility rate is below this (default: 0.001).
     pub eps: f64,
-    /// Iteration limit (default: 6).
+    /// Iteration limit, counting the last measurement (default: 6, so at most 5 fits).
+    /// The final model is the set of surfaces with the lowest measured rate.
     pub max_iterations: usize,
     /// Counts per iteration; the last entry repeats (default: the paper's Table I).
     pub schedule: Vec<IterationCounts>,
@@ -51,9 +66,12 @@ pub struct LearnSettings {
     pub test_samples: usize,
     /// Generalization-band samples (default: 20,000).
     pub generalization_samples: usize,
-    /// How hypersurfaces combine (default: join, see the module doc of `learn`).
+    /// How hypersurfaces combine (default: replace, see the module doc).
     pub combine: Combine,
-    /// SVM parameters (default: the paper's kernel, C = 1, balanced weights).
+    /// SVM parameters (default: the paper's kernel `k1 = 0.9`, `k2 = 0.4`,
+    /// `C = 10`, equal class weights on class-balanced sets). `C` is not given
+    /// in the paper; measured on robot-regular destinations a–h × 3 sensor
+    /// seeds: `C = 1` reached 14/24, `C = 10` 18/24, `C = 100` 15–18/24.
     pub svm: SvmParams,
     /// Keep the infeasible states of every earlier iteration in the training set (default: true).
     ///
@@ -63,6 +81,19 @@ pub struct LearnSettings {
     /// short of half the training and accuracy counts (default: 4). They feed the
     /// SVM only; the rate is measured on the first batch.
     pub top_up_batches: usize,
+    /// States drawn near the current boundary, `0 <= H(z) < boundary_width`,
+    /// as a share of each iteration's rate samples (default: 0, off). They feed
+    /// the SVM only: closed-loop trajectories ride `H = 0`, where a uniform band
+    /// sample rarely lands (SPEC §11). Measured on robot-regular (share 0.5):
+    /// the loop no longer converges (rate 0.005–0.014 after 6 iterations), so
+    /// it is off by default.
+    pub boundary_share: f64,
+    /// Width of the boundary layer in units of `H`, whose SVM margin is 1 (default: 1).
+    pub boundary_width: f64,
+    /// Label horizon of the boundary states (default: 1, the table's horizon
+    /// for regular sets; a longer one asks that the boundary hold for that
+    /// many steps).
+    pub boundary_horizon: usize,
 }
 
 impl LearnSettings {
@@ -72,16 +103,34 @@ impl LearnSettings {
             eps: 0.001,
             max_iterations: 6,
             schedule: vec![
-                IterationCounts { rate_samples: 20_000, train: 2_000, accuracy: 1_000 },
-                IterationCounts { rate_samples: 10_000, train: 800, accuracy: 200 },
-                IterationCounts { rate_samples: 60_000, train: 600, accuracy: 200 },
+                IterationCounts {
+                    rate_samples: 20_000,
+                    train: 2_000,
+                    accuracy: 1_000,
+                },
+                IterationCounts {
+                    rate_samples: 10_000,
+                    train: 800,
+                    accuracy: 200,
+                },
+                IterationCounts {
+                    rate_samples: 60_000,
+                    train: 600,
+                    accuracy: 200,
+                },
             ],
             test_samples: 25_000,
             generalization_samples: 20_000,
             combine: Combine::Replace,
-            svm: SvmParams::default(),
+            svm: SvmParams {
+                c: 10.0,
+                ..SvmParams::default()
+            },
             keep_negatives: true,
             top_up_batches: 4,
+            boundary_share: 0.0,
+            boundary_width: 1.0,
+            boundary_horizon: 1,
         }
     }
 
@@ -89,12 +138,27 @@ impl LearnSettings {
     pub fn table_two() -> Self {
         Self {
             schedule: vec![
-                IterationCounts { rate_samples: 36_000, train: 5_000, accuracy: 1_000 },
-                IterationCounts { rate_samples: 90_000, train: 1_200, accuracy: 800 },
-                IterationCounts { rate_samples: 270_000, train: 1_000, accuracy: 200 },
+                IterationCounts {
+                    rate_samples: 36_000,
+                    train: 5_000,
+                    accuracy: 1_000,
+                },
+                IterationCounts {
+                    rate_samples: 90_000,
+                    train: 1_200,
+                    accuracy: 800,
+                },
+                IterationCounts {
+                    rate_samples: 270_000,
+                    train: 1_000,
+                    accuracy: 200,
+                },
             ],
             test_samples: 100_000,
             generalization_samples: 100_000,
+            // Measured at horizon 60 (seed 1): C = 1 converged in 4 iterations
+            // (rate 0.0006, test 0.00044); C = 10 oscillated (0.0022 to 0.19).
+            svm: SvmParams::default(),
             ..Self::table_one()
         }
     }
@@ -195,7 +259,11 @@ pub struct Measured {
 impl Measured {
     fn new(count: usize, of: usize) -> Self {
         Self {
-            value: if of == 0 { 0.0 } else { count as f64 / of as f64 },
+            value: if of == 0 {
+                0.0
+            } else {
+                count as f64 / of as f64
+            },
             count,
             of,
         }
@@ -270,7 +338,8 @@ fn balanced_split(
     let want = (train + accuracy) / 2;
     let per_class = want.min(pos.len()).min(neg.len());
     // Keep the train:accuracy proportion when a class is short.
-    let train_per = ((per_class as f64) * train as f64 / (train + accuracy) as f64).round() as usize;
+    let train_per =
+        ((per_class as f64) * train as f64 / (train + accuracy) as f64).round() as usize;
     let train_per = train_per.clamp(1.min(per_class), per_class);
     let mut tr = Vec::new();
     let mut te = Vec::new();
@@ -281,10 +350,38 @@ fn balanced_split(
     (tr, te)
 }
 
+/// Up to `n` band states with `0 <= H(z) < width` for every surface of `setting`
+/// (rejection sampling, at most `50 n` draws).
+fn boundary_samples(setting: &LabelSetting, n: usize, width: f64, seed: u64) -> Vec<[f64; 4]> {
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(n);
+    for _ in 0..n.saturating_mul(50) {
+        if out.len() == n {
+            break;
+        }
+        let z = setting.sample(&mut rng, setting.band);
+        let f = setting.sample_features(&z);
+        let near = setting.surfaces.iter().all(|h| {
+            let v = h.value_gradient(&f).0;
+            (0.0..width).contains(&v)
+        });
+        if near {
+            out.push(z);
+        }
+    }
+    out
+}
+
 /// Labels `states` with `setting` and counts.
-fn label_counts(setting: &LabelSetting, states: &[[f64; 4]]) -> Result<(Vec<Label>, usize, usize), LearnError> {
+fn label_counts(
+    setting: &LabelSetting,
+    states: &[[f64; 4]],
+) -> Result<(Vec<Label>, usize, usize), LearnError> {
     let labels = setting.label_all(states)?;
-    let admissible = labels.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let admissible = labels
+        .iter()
+        .filter(|l| **l != Label::NotAdmissible)
+        .count();
     let infeasible = labels.iter().filter(|l| **l == Label::Infeasible).count();
     Ok((labels, admissible, infeasible))
 }
@@ -307,10 +404,16 @@ pub fn train(
     let mut models: Vec<SvmModel> = Vec::new();
     let mut active: Vec<usize> = Vec::new();
     let mut model_iterations = Vec::new();
+    // (measured rate, surfaces measured) of the best iteration so far.
+    let mut best: Option<(f64, Vec<usize>)> = None;
     let mut all_samples = Vec::new();
     for k in 0..settings.max_iterations {
         let counts = settings.counts(k);
-        progress(&format!("iteration {} labelling", k + 1), k, settings.max_iterations);
+        progress(
+            &format!("iteration {} labelling", k + 1),
+            k,
+            settings.max_iterations,
+        );
         let states = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 1));
         let (labels, admissible, infeasible) = label_counts(&setting, &states)?;
         let rate = Measured::new(infeasible, admissible).value;
@@ -331,31 +434,73 @@ pub fn train(
             support_vectors: 0,
         };
         all_samples.push(labelled.clone());
-        if rate < settings.eps || infeasible < 2 {
+        if k > 0 && best.as_ref().is_none_or(|(r, _)| rate <= *r) {
+            best = Some((rate, active.clone()));
+        }
+        // The last iteration only measures: a surface fitted there would go untested.
+        if rate < settings.eps || infeasible < 2 || k + 1 == settings.max_iterations {
             table.push(row);
             break;
         }
         let needed = (counts.train + counts.accuracy) / 2;
         let mut pool = labelled.clone();
         let mut batch = 0;
-        while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < settings.top_up_batches {
+        while pool.iter().filter(|s| s.1 == -1).count() < needed && batch < settings.top_up_batches
+        {
             batch += 1;
-            let extra = setting.sample_many(counts.rate_samples, setting.band, seed_for(seed, k, 16 + batch as u64));
+            let extra = setting.sample_many(
+                counts.rate_samples,
+                setting.band,
+                seed_for(seed, k, 16 + batch as u64),
+            );
             let (extra_labels, _, _) = label_counts(&setting, &extra)?;
-            pool.extend(extra.iter().zip(&extra_labels).map(|(z, l)| (*z, l.as_i8())));
+            pool.extend(
+                extra
+                    .iter()
+                    .zip(&extra_labels)
+                    .map(|(z, l)| (*z, l.as_i8())),
+            );
+        }
+        if !setting.surfaces.is_empty() && settings.boundary_share > 0.0 {
+            let wanted = (counts.rate_samples as f64 * settings.boundary_share).round() as usize;
+            let near = boundary_samples(
+                &setting,
+                wanted,
+                settings.boundary_width,
+                seed_for(seed, k, 64),
+            );
+            let mut at_boundary = setting.clone();
+            at_boundary.horizon = settings.boundary_horizon.max(1);
+            let (near_labels, _, _) = label_counts(&at_boundary, &near)?;
+            // Boundary states go first so the balanced split sees them.
+            let mut front: Vec<([f64; 4], i8)> = near
+                .iter()
+                .zip(&near_labels)
+                .map(|(z, l)| (*z, l.as_i8()))
+                .collect();
+            front.append(&mut pool);
+            pool = front;
         }
         if settings.keep_negatives {
             for earlier in &all_samples[..all_samples.len() - 1] {
-                pool.extend(earlier.iter().filter(|s: &&([f64; 4], i8)| s.1 == -1).copied());
+                pool.extend(
+                    earlier
+                        .iter()
+                        .filter(|s: &&([f64; 4], i8)| s.1 == -1)
+                        .copied(),
+                );
             }
         }
         let (tr, te) = balanced_split(&pool, counts.train, counts.accuracy);
-        let x: Vec<f64> = tr.iter().flat_map(|(z, _)| z.iter().copied()).collect();
+        let x: Vec<f64> = tr
+            .iter()
+            .flat_map(|(z, _)| setting.sample_features(z))
+            .collect();
         let y: Vec<f64> = tr.iter().map(|(_, l)| f64::from(*l)).collect();
         let model = fit(&x, 4, &y, &settings.svm)?;
         let correct = te
             .iter()
-            .filter(|(z, l)| (model.decision(z) >= 0.0) == (*l == 1))
+            .filter(|(z, l)| (model.decision(&setting.sample_features(z)) >= 0.0) == (*l == 1))
             .count();
         row.accuracy = Some(Measured::new(correct, te.len()).value);
         row.train = tr.len();
@@ -373,8 +518,27 @@ pub fn train(
             .map(|&i| quadratic4(&models[i]))
             .collect::<Result<_, _>>()?;
     }
-    progress("final evaluation", settings.max_iterations, settings.max_iterations);
-    let evaluation = evaluate(&setting, generalization_band, settings.test_samples, settings.generalization_samples, seed)?;
+    // At a long horizon a replacement can be worse than its predecessor (the
+    // closed loop changes with the rows); the final model is the best measured one.
+    if let Some((_, chosen)) = best {
+        active = chosen;
+        setting.surfaces = active
+            .iter()
+            .map(|&i| quadratic4(&models[i]))
+            .collect::<Result<_, _>>()?;
+    }
+    progress(
+        "final evaluation",
+        settings.max_iterations,
+        settings.max_iterations,
+    );
+    let evaluation = evaluate(
+        &setting,
+        generalization_band,
+        settings.test_samples,
+        settings.generalization_samples,
+        seed,
+    )?;
     Ok(Trained {
         table,
         models,
@@ -396,14 +560,21 @@ pub fn evaluate(
     let test = setting.sample_many(test_samples, setting.band, seed_for(seed, 1000, 2));
     let (_, admissible, infeasible) = label_counts(setting, &test)?;
     let in_band_rate = Measured::new(infeasible, admissible);
-    let gen_states = setting.sample_many(generalization_samples, generalization_band, seed_for(seed, 1000, 3));
+    let gen_states = setting.sample_many(
+        generalization_samples,
+        generalization_band,
+        seed_for(seed, 1000, 3),
+    );
     let (gen_labels, gen_adm, gen_inf) = label_counts(setting, &gen_states)?;
     let generalization_rate = Measured::new(gen_inf, gen_adm);
     // H >= 0 share among states inside every C_i (b >= 0, psi1 >= 0).
     let mut plain = setting.clone();
     plain.surfaces.clear();
     let (gen_plain, _, _) = label_counts(&plain, &gen_states)?;
-    let gen_in_c = gen_plain.iter().filter(|l| **l != Label::NotAdmissible).count();
+    let gen_in_c = gen_plain
+        .iter()
+        .filter(|l| **l != Label::NotAdmissible)
+        .count();
     let gen_h_ok = gen_plain
         .iter()
         .zip(&gen_labels)
@@ -416,9 +587,7 @@ pub fn evaluate(
     for (z, l) in test.iter().zip(&test_plain) {
         if *l == Label::Feasible {
             feasible_plain += 1;
-            let s = setting.world_state(z);
-            let zf = crate::controller::static_features(&s, setting.reference);
-            if setting.surfaces.iter().all(|h| h.value_gradient(&zf).0 >= 0.0) {
+            if setting.inside_surfaces(&setting.world_state(z)) {
                 covered += 1;
             }
         }
@@ -434,7 +603,11 @@ pub fn evaluate(
 fn thousands(n: usize) -> String {
     if n >= 1000 {
         let k = n as f64 / 1000.0;
-        if (k - k.round()).abs() < 1e-9 { format!("{}k", k.round()) } else { format!("{k:.1}k") }
+        if (k - k.round()).abs() < 1e-9 {
+            format!("{}k", k.round())
+        } else {
+            format!("{k:.1}k")
+        }
     } else {
         n.to_string()
     }
@@ -445,7 +618,10 @@ pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
     let mut out = String::from("iter. | QP inf. rate | classi. accu. | train | test\n");
     out.push_str("------+--------------+---------------+-------+------------------\n");
     for r in table {
-        let acc = r.accuracy.map(|a| format!("{a:.4}")).unwrap_or_else(|| "-".into());
+        let acc = r
+            .accuracy
+            .map(|a| format!("{a:.4}"))
+            .unwrap_or_else(|| "-".into());
         out.push_str(&format!(
             "{:<5} | {:<12.4} | {:<13} | {:<5} | {} ({})   [{} infeasible of {} admissible]\n",
             r.iteration,
@@ -485,9 +661,17 @@ pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
 pub fn format_evaluation(e: &Evaluation) -> String {
     format!(
         "in-band infeasibility rate: {:.6} ({} of {} admissible)\ngeneralization infeasibility rate: {:.6} ({} of {})\ngeneralization H >= 0: {:.6} ({} of {})\ncoverage: {:.6} ({} of {})",
-        e.in_band_rate.value, e.in_band_rate.count, e.in_band_rate.of,
-        e.generalization_rate.value, e.generalization_rate.count, e.generalization_rate.of,
-        e.generalization_h_nonnegative.value, e.generalization_h_nonnegative.count, e.generalization_h_nonnegative.of,
-        e.coverage.value, e.coverage.count, e.coverage.of
+        e.in_band_rate.value,
+        e.in_band_rate.count,
+        e.in_band_rate.of,
+        e.generalization_rate.value,
+        e.generalization_rate.count,
+        e.generalization_rate.of,
+        e.generalization_h_nonnegative.value,
+        e.generalization_h_nonnegative.count,
+        e.generalization_h_nonnegative.of,
+        e.coverage.value,
+        e.coverage.count,
+        e.coverage.of
     )
 }

@@ -7,15 +7,17 @@ use std::process::ExitCode;
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
+use feasible::controller::FeatureMap;
+use feasible::driving::{DrivingModel, DrivingScenario, run_overtaking, train_overtaking};
 use feasible::figures::{LabelledRun, controls_svg, runs_map_svg, training_scatter_svg};
-use feasible::learn::{evaluate, format_evaluation, format_table, train};
-use feasible::model::{ModelFile, model_file, training_setup};
-use feasible::sim::TypeConstraint;
-use indicatif::{ProgressBar, ProgressStyle};
 use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
 use feasible::label::LabelSetting;
+use feasible::learn::{evaluate, format_evaluation, format_table, train};
+use feasible::model::{ModelFile, model_file, training_setup};
 use feasible::scenario::Scenario;
+use feasible::sim::TypeConstraint;
 use feasible::sim::{RunSpec, simulate, trajectory_csv};
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// Learning feasibility constraints for control barrier functions (Xiao, Cassandras, Belta).
 #[derive(Parser)]
@@ -35,6 +37,39 @@ enum Command {
     Train(TrainArgs),
     /// Measure a learned constraint: in-band rate, generalization, coverage (SPEC §9).
     Evaluate(EvaluateArgs),
+    /// Benchmarks: QP solve vs Clarabel, label throughput, SVM fit, training, memory.
+    Bench(BenchArgs),
+    /// Reproduce every experiment of the paper into DIR/report.html (the main job).
+    Reproduce(ReproduceArgs),
+}
+
+#[derive(clap::Args)]
+struct ReproduceArgs {
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    /// Sample counts divided by 10 (what the test suite runs).
+    #[arg(long)]
+    quick: bool,
+    /// Training seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Sensor seeds of the closed-loop runs, comma-separated.
+    #[arg(long, default_value = "0,1,2", value_delimiter = ',')]
+    sensor_seeds: Vec<u64>,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Smaller counts (seconds instead of a minute).
+    #[arg(long)]
+    quick: bool,
+    /// Skip the end-to-end robot-irregular training.
+    #[arg(long)]
+    skip_irregular: bool,
 }
 
 #[derive(clap::Args)]
@@ -53,6 +88,20 @@ struct TrainArgs {
     /// Also write the training scatter of every iteration (paper Fig. 5) into this folder.
     #[arg(long)]
     figures: Option<PathBuf>,
+    /// Features of the hypersurface: `relative` (the paper's dx,dy,theta,v) or `polar`
+    /// (d, cos phi, sin phi, v: rotation-invariant, for single-disk types). Default: the scenario's.
+    #[arg(long, value_parser = parse_features)]
+    features: Option<FeatureMap>,
+}
+
+fn parse_features(s: &str) -> Result<FeatureMap, String> {
+    match s {
+        "relative" => Ok(FeatureMap::Relative),
+        "polar" => Ok(FeatureMap::Polar),
+        other => Err(format!(
+            "unknown features `{other}`: expected `relative` or `polar`"
+        )),
+    }
 }
 
 #[derive(clap::Args)]
@@ -112,7 +161,9 @@ struct LabelArgs {
 fn parse_point(s: &str) -> Result<[f64; 2], String> {
     let parts: Vec<&str> = s.split(',').collect();
     if parts.len() != 2 {
-        return Err(format!("expected X,Y (two numbers separated by a comma), got `{s}`"));
+        return Err(format!(
+            "expected X,Y (two numbers separated by a comma), got `{s}`"
+        ));
     }
     let mut p = [0.0; 2];
     for (i, part) in parts.iter().enumerate() {
@@ -140,18 +191,57 @@ fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<Ty
     })
 }
 
+/// Driving scenarios are the built-in `overtaking` and TOML files with a `[road]` table.
+fn is_driving(name_or_path: &str) -> bool {
+    name_or_path == "overtaking"
+        || (Path::new(name_or_path).is_file()
+            && std::fs::read_to_string(name_or_path)
+                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
+}
+
+fn run_simulate_driving(args: &SimulateArgs) -> Result<()> {
+    if args.all_destinations || args.destination.is_some() || args.relax_bounds {
+        bail!(
+            "--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`",
+            args.scenario
+        );
+    }
+    let scenario = DrivingScenario::load(&args.scenario)?;
+    let model = match &args.constraint {
+        Some(p) => Some(DrivingModel::load(Path::new(p))?),
+        None => None,
+    };
+    let report = run_overtaking(&scenario, model.as_ref(), &args.out)?;
+    println!("{}", report.summary());
+    Ok(())
+}
+
 fn run_simulate(args: SimulateArgs) -> Result<()> {
+    if is_driving(&args.scenario) {
+        return run_simulate_driving(&args);
+    }
     let scenario = Scenario::load(&args.scenario)?;
     let constraints = load_constraints(&scenario, &args.constraint)?;
-    let controller_name = if constraints.is_empty() { "plain CBF-CLF-QP" } else { "with learned feasibility constraint" };
+    let controller_name = if constraints.is_empty() {
+        "plain CBF-CLF-QP"
+    } else {
+        "with learned feasibility constraint"
+    };
     if args.all_destinations && args.destination.is_some() {
         bail!("--destination and --all-destinations exclude each other");
     }
     let cases: Vec<(String, [f64; 4], [f64; 2])> = if args.all_destinations {
         if scenario.cases.is_empty() {
-            bail!("scenario `{}` has no [[cases]] for --all-destinations", scenario.name);
+            bail!(
+                "scenario `{}` has no [[cases]] for --all-destinations",
+                scenario.name
+            );
         }
-        scenario.cases.iter().map(|c| (c.name.clone(), scenario.case_start(c), c.destination)).collect()
+        scenario
+            .cases
+            .iter()
+            .map(|c| (c.name.clone(), scenario.case_start(c), c.destination))
+            .collect()
     } else {
         let d = args.destination.unwrap_or(scenario.destination);
         vec![(format!("({}, {})", d[0], d[1]), scenario.start, d)]
@@ -169,11 +259,16 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
     create_dir(&args.out)?;
     let runs: Vec<LabelledRun<'_>> = trajectories
         .iter()
-        .map(|(label, t)| LabelledRun { label: label.clone(), trajectory: t })
+        .map(|(label, t)| LabelledRun {
+            label: label.clone(),
+            trajectory: t,
+        })
         .collect();
     let title = format!("{}: {controller_name}, seed {}", scenario.name, args.seed);
     if args.all_destinations {
-        let mut table = String::from("case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance\n");
+        let mut table = String::from(
+            "case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance\n",
+        );
         for (name, t) in &trajectories {
             let csv_name = format!("trajectory_{name}.csv");
             write_file(&args.out, &csv_name, trajectory_csv(t).as_bytes())?;
@@ -192,12 +287,23 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
         }
         write_file(&args.out, "outcomes.csv", table.as_bytes())?;
         let ok = trajectories.iter().filter(|(_, t)| t.succeeded()).count();
-        println!("{ok}/{} cases feasible, clear and arrived", trajectories.len());
+        println!(
+            "{ok}/{} cases feasible, clear and arrived",
+            trajectories.len()
+        );
     } else {
-        write_file(&args.out, "trajectory.csv", trajectory_csv(&trajectories[0].1).as_bytes())?;
+        write_file(
+            &args.out,
+            "trajectory.csv",
+            trajectory_csv(&trajectories[0].1).as_bytes(),
+        )?;
         println!("{}", trajectories[0].1.summary());
     }
-    write_file(&args.out, "trajectory.svg", runs_map_svg(&scenario, &title, &runs)?.as_bytes())?;
+    write_file(
+        &args.out,
+        "trajectory.svg",
+        runs_map_svg(&scenario, &title, &runs)?.as_bytes(),
+    )?;
     write_file(
         &args.out,
         "controls.svg",
@@ -223,7 +329,9 @@ fn run_label(args: LabelArgs) -> Result<()> {
         ),
         None => {
             let mut s = String::new();
-            std::io::stdin().read_to_string(&mut s).context("reading standard input")?;
+            std::io::stdin()
+                .read_to_string(&mut s)
+                .context("reading standard input")?;
             (s, "<stdin>".to_owned())
         }
     };
@@ -249,11 +357,42 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
     bar
 }
 
+fn run_train_driving(args: &TrainArgs, pool: &rayon::ThreadPool) -> Result<()> {
+    if args.features.is_some() || args.figures.is_some() {
+        bail!(
+            "--features and --figures apply to robot scenarios, not to `{}`",
+            args.scenario
+        );
+    }
+    let scenario = DrivingScenario::load(&args.scenario)?;
+    let bar = ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let model = pool.install(|| {
+        train_overtaking(&scenario, args.seed, &|phase| {
+            bar.set_message(phase.to_owned())
+        })
+    })?;
+    bar.finish_and_clear();
+    print!("{}", format_table(&model.table, &model.evaluation));
+    model.save(&args.out)?;
+    println!("model written to {}", args.out.display());
+    Ok(())
+}
+
 fn run_train(args: TrainArgs) -> Result<()> {
-    let scenario = Scenario::load(&args.scenario)?;
     let pool = thread_pool(args.threads)?;
+    if is_driving(&args.scenario) {
+        return run_train_driving(&args, &pool);
+    }
+    let scenario = Scenario::load(&args.scenario)?;
     let trained = pool.install(|| -> Result<_> {
-        let (setting, learn) = training_setup(&scenario)?;
+        let (mut setting, learn) = training_setup(&scenario)?;
+        if let Some(f) = args.features {
+            if f == FeatureMap::Polar && setting.disks.len() != 1 {
+                bail!("--features polar needs a single-disk type (rotation-invariant); `{}` has {} disks", scenario.name, setting.disks.len());
+            }
+            setting.features = f;
+        }
         let bar = progress_bar(learn.max_iterations as u64 + 1, "train");
         let tick = |phase: &str, done: usize, _total: usize| {
             bar.set_position(done as u64);
@@ -294,9 +433,92 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let mut setting = LabelSetting::from_scenario(&scenario, None)?;
     let model = ModelFile::load(&args.constraint)?;
     setting.surfaces = model.constraint_for(&scenario)?.surfaces;
-    let generalization_band = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
-    let e = evaluate(&setting, generalization_band, args.samples, args.samples, args.seed)?;
+    let generalization_band = scenario
+        .training
+        .as_ref()
+        .map(|t| t.generalization_band)
+        .unwrap_or([13.0, 32.0]);
+    let e = evaluate(
+        &setting,
+        generalization_band,
+        args.samples,
+        args.samples,
+        args.seed,
+    )?;
     println!("{}", format_evaluation(&e));
+    Ok(())
+}
+
+fn run_bench(args: BenchArgs) -> Result<()> {
+    let quiet = args.json;
+    let report = feasible::bench::run(args.quick, args.skip_irregular, &|phase| {
+        if !quiet {
+            eprintln!("bench: {phase}");
+        }
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(())
+}
+
+fn run_reproduce(args: ReproduceArgs) -> Result<()> {
+    if args.sensor_seeds.is_empty() {
+        bail!("--sensor-seeds needs at least one seed");
+    }
+    let opts = feasible::report::ReproduceOptions {
+        out: args.out.clone(),
+        quick: args.quick,
+        seed: args.seed,
+        sensor_seeds: args.sensor_seeds,
+    };
+    let bar = ProgressBar::new_spinner();
+    bar.enable_steady_tick(std::time::Duration::from_millis(200));
+    let r = feasible::report::reproduce(&opts, &|phase| bar.set_message(phase.to_owned()))?;
+    bar.finish_and_clear();
+    println!("Table I (robot-regular):");
+    print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
+    println!("Table I with polar features (ours):");
+    print!(
+        "{}",
+        format_table(&r.regular_polar.table, &r.regular_polar.evaluation)
+    );
+    println!("Table II (robot-irregular):");
+    print!(
+        "{}",
+        format_table(&r.irregular.table, &r.irregular.evaluation)
+    );
+    for (scenario, controller) in [
+        ("robot-regular", "plain"),
+        ("robot-regular", "learned"),
+        ("robot-regular", "learned (polar)"),
+        ("robot-irregular", "plain"),
+        ("robot-irregular", "learned"),
+    ] {
+        let sel: Vec<_> = r
+            .outcomes
+            .iter()
+            .filter(|o| o.scenario == scenario && o.controller == controller)
+            .collect();
+        let ok = sel
+            .iter()
+            .filter(|o| {
+                o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()
+            })
+            .count();
+        let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
+        println!(
+            "{scenario} {controller}: {ok}/{} runs feasible, clear and arrived; {infeasible} with an infeasible QP",
+            sel.len()
+        );
+    }
+    println!(
+        "report: {} ({:.1} s)",
+        args.out.join("report.html").display(),
+        r.seconds
+    );
     Ok(())
 }
 
@@ -318,6 +540,8 @@ fn main() -> ExitCode {
         Command::Label(a) => run_label(a),
         Command::Train(a) => run_train(a),
         Command::Evaluate(a) => run_evaluate(a),
+        Command::Bench(a) => run_bench(a),
+        Command::Reproduce(a) => run_reproduce(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::controller::Quadratic4;
+use crate::controller::{FeatureMap, Quadratic4};
 use crate::label::LabelSetting;
 use crate::learn::{Evaluation, IterationRow, LearnSettings, Trained, quadratic4};
 use crate::scenario::{ObstacleType, Scenario};
@@ -18,9 +18,6 @@ use crate::sim::TypeConstraint;
 
 /// Format tag of the current schema.
 pub const FORMAT: &str = "feasible-model/1";
-
-/// Feature names of static obstacle types, in order.
-pub const STATIC_FEATURES: [&str; 4] = ["dx", "dy", "theta", "v"];
 
 /// The kernel `k(y, z) = (k1 + k2 y.z)^2`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -147,16 +144,27 @@ impl ModelFile {
             message,
         };
         if self.format != FORMAT {
-            return Err(bad("format", format!("`{}`, expected `{FORMAT}`", self.format)));
+            return Err(bad(
+                "format",
+                format!("`{}`, expected `{FORMAT}`", self.format),
+            ));
         }
-        if self.features != STATIC_FEATURES {
+        if FeatureMap::from_names(&self.features).is_none() {
             return Err(bad(
                 "features",
-                format!("{:?}, expected {:?}", self.features, STATIC_FEATURES),
+                format!(
+                    "{:?}, expected {:?} or {:?}",
+                    self.features,
+                    FeatureMap::Relative.names(),
+                    FeatureMap::Polar.names()
+                ),
             ));
         }
         if self.kernel.kind != "poly2" {
-            return Err(bad("kernel.kind", format!("`{}`, expected `poly2`", self.kernel.kind)));
+            return Err(bad(
+                "kernel.kind",
+                format!("`{}`, expected `poly2`", self.kernel.kind),
+            ));
         }
         let finite = |field: &str, v: f64| {
             if v.is_finite() {
@@ -179,30 +187,58 @@ impl ModelFile {
             finite(&format!("type.disks[{k}].offset[0]"), d.offset[0])?;
             finite(&format!("type.disks[{k}].offset[1]"), d.offset[1])?;
             if !(d.radius.is_finite() && d.radius > 0.0) {
-                return Err(bad(&format!("type.disks[{k}].radius"), format!("{}, expected a positive number", d.radius)));
+                return Err(bad(
+                    &format!("type.disks[{k}].radius"),
+                    format!("{}, expected a positive number", d.radius),
+                ));
             }
         }
-        self.settings.validate().map_err(|e| bad("settings", e.to_string()))?;
+        self.settings
+            .validate()
+            .map_err(|e| bad("settings", e.to_string()))?;
         for (i, s) in self.surfaces.iter().enumerate() {
             let q = &s.quadratic;
-            let all_finite = q.q_mat.iter().flatten().chain(q.q_vec.iter()).all(|v| v.is_finite()) && q.c.is_finite();
+            let all_finite = q
+                .q_mat
+                .iter()
+                .flatten()
+                .chain(q.q_vec.iter())
+                .all(|v| v.is_finite())
+                && q.c.is_finite();
             if !all_finite {
-                return Err(bad(&format!("surfaces[{i}].quadratic"), "contains a non-finite number".into()));
+                return Err(bad(
+                    &format!("surfaces[{i}].quadratic"),
+                    "contains a non-finite number".into(),
+                ));
             }
             finite(&format!("surfaces[{i}].b0"), s.b0)?;
             if let Some(k) = s.dual_coef.iter().position(|v| !v.is_finite()) {
-                return Err(bad(&format!("surfaces[{i}].dual_coef[{k}]"), "expected a finite number".into()));
+                return Err(bad(
+                    &format!("surfaces[{i}].dual_coef[{k}]"),
+                    "expected a finite number".into(),
+                ));
             }
             if !(s.p_h.is_finite() && s.p_h > 0.0) {
-                return Err(bad(&format!("surfaces[{i}].p_h"), format!("{} must be positive", s.p_h)));
+                return Err(bad(
+                    &format!("surfaces[{i}].p_h"),
+                    format!("{} must be positive", s.p_h),
+                ));
             }
             if s.dual_coef.len() != s.support_vectors.len() {
                 return Err(bad(
                     &format!("surfaces[{i}].dual_coef"),
-                    format!("{} coefficients for {} support vectors", s.dual_coef.len(), s.support_vectors.len()),
+                    format!(
+                        "{} coefficients for {} support vectors",
+                        s.dual_coef.len(),
+                        s.support_vectors.len()
+                    ),
                 ));
             }
-            if let Some(k) = s.support_vectors.iter().position(|v| v.len() != 4 || v.iter().any(|x| !x.is_finite())) {
+            if let Some(k) = s
+                .support_vectors
+                .iter()
+                .position(|v| v.len() != 4 || v.iter().any(|x| !x.is_finite()))
+            {
                 return Err(bad(
                     &format!("surfaces[{i}].support_vectors[{k}]"),
                     "expected 4 finite numbers".into(),
@@ -210,6 +246,11 @@ impl ModelFile {
             }
         }
         Ok(())
+    }
+
+    /// The features of the surfaces (validated at load).
+    pub fn feature_map(&self) -> FeatureMap {
+        FeatureMap::from_names(&self.features).unwrap_or_default()
     }
 
     /// The constraint for `scenario`: matched by type geometry (same disks).
@@ -230,6 +271,7 @@ impl ModelFile {
                 ),
             })?;
         Ok(TypeConstraint {
+            features: self.feature_map(),
             type_index: index,
             surfaces: self.surfaces.iter().map(|s| s.quadratic.clone()).collect(),
         })
@@ -237,9 +279,13 @@ impl ModelFile {
 }
 
 /// The label setting and learning settings of `scenario.training`.
-pub fn training_setup(scenario: &Scenario) -> Result<(LabelSetting, LearnSettings), crate::scenario::ScenarioError> {
+pub fn training_setup(
+    scenario: &Scenario,
+) -> Result<(LabelSetting, LearnSettings), crate::scenario::ScenarioError> {
     let setting = LabelSetting::from_scenario(scenario, None)?;
-    let learn = scenario.learn_settings().unwrap_or_else(LearnSettings::table_one);
+    let learn = scenario
+        .learn_settings()
+        .unwrap_or_else(LearnSettings::table_one);
     Ok((setting, learn))
 }
 
@@ -251,11 +297,14 @@ pub fn model_file(
     trained: &Trained,
     seed: u64,
 ) -> Result<ModelFile, ModelError> {
-    let training = scenario.training.as_ref().ok_or_else(|| ModelError::Invalid {
-        path: scenario.source_name.clone(),
-        field: "training".into(),
-        message: "absent".into(),
-    })?;
+    let training = scenario
+        .training
+        .as_ref()
+        .ok_or_else(|| ModelError::Invalid {
+            path: scenario.source_name.clone(),
+            field: "training".into(),
+            message: "absent".into(),
+        })?;
     let obstacle_type = scenario
         .type_index(&training.type_name)
         .map(|i| scenario.types[i].clone())
@@ -288,7 +337,12 @@ pub fn model_file(
         scenario: scenario.name.clone(),
         obstacle_type,
         reference: setting.reference,
-        features: STATIC_FEATURES.iter().map(|s| (*s).to_owned()).collect(),
+        features: setting
+            .features
+            .names()
+            .iter()
+            .map(|s| (*s).to_owned())
+            .collect(),
         kernel: KernelSpec {
             kind: "poly2".into(),
             k1: learn.svm.k1,

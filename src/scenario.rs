@@ -39,7 +39,9 @@ pub const MAX_SAMPLES: usize = 10_000_000;
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     /// Neither a built-in name nor a readable file.
-    #[error("unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason})")]
+    #[error(
+        "unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason})"
+    )]
     Unknown {
         /// What was asked for.
         name: String,
@@ -161,6 +163,8 @@ pub struct TrainingSpec {
     pub speed: [f64; 2],
     /// Destination the CLFs drive to while labelling; the scenario's when absent.
     pub destination: Option<[f64; 2]>,
+    /// Features of the learned hypersurface (default: `relative`, the paper's).
+    pub features: Option<crate::controller::FeatureMap>,
     /// Feedback-loop settings; when absent, the paper's Table I counts at
     /// horizon 1 and Table II counts otherwise.
     pub learning: Option<crate::learn::LearnSettings>,
@@ -254,7 +258,11 @@ impl Scenario {
             if v.is_finite() && v.abs() <= MAX_MAGNITUDE {
                 Ok(())
             } else {
-                Err(self.invalid(field, format!("{v:?}"), "a finite number of magnitude at most 1e9"))
+                Err(self.invalid(
+                    field,
+                    format!("{v:?}"),
+                    "a finite number of magnitude at most 1e9",
+                ))
             }
         };
         let positive = |field: &str, v: f64| -> Result<(), ScenarioError> {
@@ -279,7 +287,11 @@ impl Scenario {
             if r[0] <= r[1] {
                 Ok(())
             } else {
-                Err(self.invalid(field, format!("{r:?}"), "an interval [low, high] with low <= high"))
+                Err(self.invalid(
+                    field,
+                    format!("{r:?}"),
+                    "an interval [low, high] with low <= high",
+                ))
             }
         };
         if self.name.trim().is_empty() {
@@ -341,7 +353,11 @@ impl Scenario {
         }
         for (i, t) in self.types.iter().enumerate() {
             if self.types[..i].iter().any(|o| o.name == t.name) {
-                return Err(self.invalid(&format!("types[{i}].name"), &t.name, "a unique type name"));
+                return Err(self.invalid(
+                    &format!("types[{i}].name"),
+                    &t.name,
+                    "a unique type name",
+                ));
             }
             if t.disks.is_empty() {
                 return Err(self.invalid(&format!("types[{i}].disks"), "[]", "at least one disk"));
@@ -362,13 +378,20 @@ impl Scenario {
         }
         for (i, o) in self.obstacles.iter().enumerate() {
             if self.type_index(&o.type_name).is_none() {
-                return Err(self.invalid(&format!("obstacles[{i}].type"), &o.type_name, "the name of a declared type"));
+                return Err(self.invalid(
+                    &format!("obstacles[{i}].type"),
+                    &o.type_name,
+                    "the name of a declared type",
+                ));
             }
             finite(&format!("obstacles[{i}].at[0]"), o.at[0])?;
             finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
         }
         for (i, c) in self.cases.iter().enumerate() {
-            let file_safe = c.name.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
+            let file_safe = c
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_');
             if c.name.is_empty() || !file_safe {
                 return Err(self.invalid(
                     &format!("cases[{i}].name"),
@@ -377,7 +400,11 @@ impl Scenario {
                 ));
             }
             if self.cases[..i].iter().any(|o| o.name == c.name) {
-                return Err(self.invalid(&format!("cases[{i}].name"), format!("{:?}", c.name), "a unique case name"));
+                return Err(self.invalid(
+                    &format!("cases[{i}].name"),
+                    format!("{:?}", c.name),
+                    "a unique case name",
+                ));
             }
             if let Some(st) = c.start {
                 for (k, v) in st.iter().enumerate() {
@@ -390,7 +417,11 @@ impl Scenario {
         }
         if let Some(t) = &self.training {
             if self.type_index(&t.type_name).is_none() {
-                return Err(self.invalid("training.type", &t.type_name, "the name of a declared type"));
+                return Err(self.invalid(
+                    "training.type",
+                    &t.type_name,
+                    "the name of a declared type",
+                ));
             }
             finite("training.at[0]", t.at[0])?;
             finite("training.at[1]", t.at[1])?;
@@ -409,19 +440,35 @@ impl Scenario {
                 finite("training.destination[1]", d[1])?;
             }
             if let Some(l) = &t.learning {
-                l.validate().map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
+                l.validate()
+                    .map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
                 let counts = l.schedule.iter().enumerate().flat_map(|(i, c)| {
                     [
-                        (format!("training.learning.schedule[{i}].rate_samples"), c.rate_samples),
+                        (
+                            format!("training.learning.schedule[{i}].rate_samples"),
+                            c.rate_samples,
+                        ),
                         (format!("training.learning.schedule[{i}].train"), c.train),
-                        (format!("training.learning.schedule[{i}].accuracy"), c.accuracy),
+                        (
+                            format!("training.learning.schedule[{i}].accuracy"),
+                            c.accuracy,
+                        ),
                     ]
                 });
                 let totals = [
                     ("training.learning.test_samples".to_owned(), l.test_samples),
-                    ("training.learning.generalization_samples".to_owned(), l.generalization_samples),
-                    ("training.learning.max_iterations".to_owned(), l.max_iterations),
-                    ("training.learning.top_up_batches".to_owned(), l.top_up_batches),
+                    (
+                        "training.learning.generalization_samples".to_owned(),
+                        l.generalization_samples,
+                    ),
+                    (
+                        "training.learning.max_iterations".to_owned(),
+                        l.max_iterations,
+                    ),
+                    (
+                        "training.learning.top_up_batches".to_owned(),
+                        l.top_up_batches,
+                    ),
                 ];
                 for (field, n) in counts.chain(totals) {
                     if n > MAX_SAMPLES {
@@ -512,7 +559,10 @@ mod tests {
     #[test]
     fn documented_defaults_match_spec() {
         let g = Gains::default();
-        assert_eq!((g.p1, g.p2, g.pv, g.clf_eps, g.slow_radius, g.p_h), (2.0, 0.5, 1.0, 10.0, 10.0, 1.0));
+        assert_eq!(
+            (g.p1, g.p2, g.pv, g.clf_eps, g.slow_radius, g.p_h),
+            (2.0, 0.5, 1.0, 10.0, 10.0, 1.0)
+        );
         let l = RobotLimits::default();
         assert_eq!((l.u1_max, l.u2_max, l.v_min, l.v_max), (0.2, 0.5, 0.0, 2.0));
     }
@@ -523,14 +573,24 @@ mod tests {
         let cases = [
             ("dt = 0.1", "dt = -0.1", "`dt`"),
             ("u1_max = 0.2 ", "u1_max = nan ", "limits.u1_max"),
-            ("radius = 7.0 }]", "radius = 0.0 }]", "types[0].disks[0].radius"),
+            (
+                "radius = 7.0 }]",
+                "radius = 0.0 }]",
+                "types[0].disks[0].radius",
+            ),
             ("v_min = 0.0", "v_min = 3.0", "limits.v_min"),
-            ("type = \"circle\"\nat = [32.0", "type = \"square\"\nat = [32.0", "obstacles[0].type"),
+            (
+                "type = \"circle\"\nat = [32.0",
+                "type = \"square\"\nat = [32.0",
+                "obstacles[0].type",
+            ),
         ];
         for (from, to, field) in cases {
             assert!(base.contains(from), "{from}");
             let text = base.replacen(from, to, 1);
-            let err = Scenario::from_toml(&text, "x.toml").unwrap_err().to_string();
+            let err = Scenario::from_toml(&text, "x.toml")
+                .unwrap_err()
+                .to_string();
             assert!(err.contains(field), "{err}");
         }
         let err = Scenario::from_toml(&format!("{base}\nbogus = 1\n"), "x.toml").unwrap_err();

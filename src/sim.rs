@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
 use crate::controller::{
-    ActiveDisk, ActiveLearned, ControlError, QpOutcome, Quadratic4, RobotController,
+    ActiveDisk, ActiveLearned, ControlError, FeatureMap, QpOutcome, Quadratic4, RobotController,
 };
 use crate::scenario::Scenario;
 use crate::sensor::{disk_in_sector, draw_range};
@@ -23,6 +23,8 @@ pub struct TypeConstraint {
     pub type_index: usize,
     /// The hypersurfaces whose rows enter the QP for every active obstacle of the type.
     pub surfaces: Vec<Quadratic4>,
+    /// Their features.
+    pub features: FeatureMap,
 }
 
 /// What to simulate.
@@ -132,7 +134,8 @@ pub fn simulate(
         .collect();
     let max_rows = disks_of.iter().map(Vec::len).sum::<usize>()
         + n_obs * constraints.iter().map(|c| c.surfaces.len()).sum::<usize>();
-    let mut controller = RobotController::new(scenario.controller_settings(spec.relax_bounds), max_rows);
+    let mut controller =
+        RobotController::new(scenario.controller_settings(spec.relax_bounds), max_rows);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let sensor = scenario.sensor;
     let mut sensed = vec![false; n_obs];
@@ -143,7 +146,8 @@ pub fn simulate(
     let mut arrival_time = None;
     let mut infeasible_at = None;
     let mut active_disks = Vec::new();
-    let dist_to_dest = |s: &RobotState| (s[0] - spec.destination[0]).hypot(s[1] - spec.destination[1]);
+    let dist_to_dest =
+        |s: &RobotState| (s[0] - spec.destination[0]).hypot(s[1] - spec.destination[1]);
     for k in 0..=steps_total {
         let t = k as f64 * scenario.dt;
         if !state.iter().all(|v| v.is_finite()) {
@@ -193,6 +197,7 @@ pub fn simulate(
                     for h in &c.surfaces {
                         learned.push(ActiveLearned {
                             h,
+                            features: c.features,
                             reference: scenario.obstacles[i].at,
                         });
                     }
@@ -224,7 +229,10 @@ pub fn simulate(
             }
         }
     }
-    let final_distance = steps.last().map(|s| dist_to_dest(&s.state)).unwrap_or(f64::NAN);
+    let final_distance = steps
+        .last()
+        .map(|s| dist_to_dest(&s.state))
+        .unwrap_or(f64::NAN);
     Ok(Trajectory {
         steps,
         infeasible_at,
