@@ -371,8 +371,8 @@ fn bad_scenario_values_name_file_and_field() {
         ("p1 = 2.0", "p1 = 0.0", &["gains.p1", "positive"]),
         ("p_h = 1.0", "p_h = -inf", &["gains.p_h"]),
         (
-            "half_angle = 1.0471975511965976",
-            "half_angle = 4.0",
+            "half_angle = 1.04719755119659",
+            "half_angle = 4.0 #",
             &["sensor.half_angle", "pi"],
         ),
         ("range = 7.0", "range = 0.0", &["sensor.range", "positive"]),
