@@ -581,6 +581,17 @@ fn bad_flags_are_rejected() {
         ),
         (&["evaluate", "robot-regular"], &["--constraint"]),
         (&["frobnicate"], &["frobnicate"]),
+        (
+            &["train", "robot-regular", "--features", "bogus"],
+            &["--features", "bogus"],
+        ),
+        (&["reproduce", "--sensor-seeds", "x"], &["--sensor-seeds"]),
+        (&["reproduce", "--sensor-seeds="], &["--sensor-seeds"]),
+        (
+            &["reproduce", "--quick", "--out", "/dev/null/x"],
+            &["/dev/null/x"],
+        ),
+        (&["bench", "--bogus"], &["--bogus"]),
     ];
     for (args, needles) in cases {
         fails(&run_in(dir.path(), args, stdin), needles, &args.join(" "));
