@@ -51,9 +51,10 @@ pub struct IterationCounts {
     pub accuracy: usize,
 }
 
-/// Settings of the feedback loop.
+/// Settings of the feedback loop. Missing fields in a file take the
+/// [`LearnSettings::table_one`] values, so older model files still load.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct LearnSettings {
     /// Stop when the infeasibility rate is below this (default: 0.001).
     pub eps: f64,
@@ -94,6 +95,12 @@ pub struct LearnSettings {
     /// for regular sets; a longer one asks that the boundary hold for that
     /// many steps).
     pub boundary_horizon: usize,
+}
+
+impl Default for LearnSettings {
+    fn default() -> Self {
+        Self::table_one()
+    }
 }
 
 impl LearnSettings {
