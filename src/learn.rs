@@ -58,6 +58,13 @@ pub struct IterationCounts {
 pub struct LearnSettings {
     /// Stop when the infeasibility rate is below this (default: 0.001).
     pub eps: f64,
+    /// One-sided confidence with which the rate must be below `eps` to stop
+    /// (default: 0.95; 0 stops on the point estimate, as the paper).
+    ///
+    /// The rate is measured on a finite sample (10k states in the paper's
+    /// iteration 2): 8 infeasible of 8,916 is a point estimate of 0.0009 but an
+    /// upper bound of 0.0016, and that surface tested at 0.0008 on 25k states.
+    pub confidence: f64,
     /// Iteration limit, counting the last measurement (default: 6, so at most 5 fits).
     /// The final model is the set of surfaces with the lowest measured rate.
     pub max_iterations: usize,
@@ -108,6 +115,7 @@ impl LearnSettings {
     pub fn table_one() -> Self {
         Self {
             eps: 0.001,
+            confidence: 0.95,
             max_iterations: 6,
             schedule: vec![
                 IterationCounts {
@@ -179,6 +187,13 @@ impl LearnSettings {
         };
         if !(self.eps.is_finite() && self.eps > 0.0 && self.eps < 1.0) {
             return Err(bad("eps", self.eps.to_string(), "a number in (0, 1)"));
+        }
+        if !(self.confidence.is_finite() && (0.0..1.0).contains(&self.confidence)) {
+            return Err(bad(
+                "confidence",
+                self.confidence.to_string(),
+                "a number in [0, 1)",
+            ));
         }
         if self.max_iterations == 0 {
             return Err(bad("max_iterations", "0".into(), "at least 1"));
@@ -327,6 +342,70 @@ pub fn quadratic4(model: &SvmModel) -> Result<Quadratic4, LearnError> {
     Ok(out)
 }
 
+/// One-sided Wilson upper bound of a binomial share `count / of` at `confidence`.
+pub fn wilson_upper(count: usize, of: usize, confidence: f64) -> f64 {
+    if of == 0 {
+        return 1.0;
+    }
+    let n = of as f64;
+    let p = count as f64 / n;
+    if confidence <= 0.0 {
+        return p;
+    }
+    let z = standard_normal_quantile(confidence);
+    let z2 = z * z;
+    (p + z2 / (2.0 * n) + z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt()) / (1.0 + z2 / n)
+}
+
+/// The standard normal quantile (Acklam's rational approximation, |error| < 1.2e-9).
+fn standard_normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969683028665376e1,
+        2.209460984245205e2,
+        -2.759285104469687e2,
+        1.383577518672690e2,
+        -3.066479806614716e1,
+        2.506628277459239,
+    ];
+    const B: [f64; 5] = [
+        -5.447609879822406e1,
+        1.615858368580409e2,
+        -1.556989798598866e2,
+        6.680131188771972e1,
+        -1.328068155288572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784894002430293e-3,
+        -3.223964580411365e-1,
+        -2.400758277161838,
+        -2.549732539343734,
+        4.374664141464968,
+        2.938163982698783,
+    ];
+    const D: [f64; 4] = [
+        7.784695709041462e-3,
+        3.224671290700398e-1,
+        2.445134137142996,
+        3.754408661907416,
+    ];
+    let p = p.clamp(1e-12, 1.0 - 1e-12);
+    let tail = |q: f64| {
+        let r = (-2.0 * q.ln()).sqrt();
+        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
+            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
+    };
+    if p < 0.02425 {
+        tail(p)
+    } else if p > 1.0 - 0.02425 {
+        -tail(1.0 - p)
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    }
+}
+
 /// A seed for stream `stream` of iteration `k` (independent draws per purpose).
 fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -444,7 +523,8 @@ pub fn train(
             best = Some((rate, active.clone()));
         }
         // The last iteration only measures: a surface fitted there would go untested.
-        if rate < settings.eps || infeasible < 2 || k + 1 == settings.max_iterations {
+        let converged = wilson_upper(infeasible, admissible, settings.confidence) < settings.eps;
+        if converged || infeasible < 2 || k + 1 == settings.max_iterations {
             table.push(row);
             break;
         }
@@ -680,4 +760,21 @@ pub fn format_evaluation(e: &Evaluation) -> String {
         e.coverage.count,
         e.coverage.of
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_quantile_and_wilson_bound() {
+        assert!((standard_normal_quantile(0.95) - 1.6448536269514722).abs() < 1e-8);
+        assert!((standard_normal_quantile(0.5)).abs() < 1e-12);
+        assert!((standard_normal_quantile(0.001) + 3.090232306167813).abs() < 1e-8);
+        // 8 of 8916 at 95 %: well above the point estimate 0.0009.
+        let up = wilson_upper(8, 8916, 0.95);
+        assert!(up > 0.0015 && up < 0.0017, "{up}");
+        assert_eq!(wilson_upper(3, 10, 0.0), 0.3);
+        assert!(wilson_upper(0, 100_000, 0.95) < 3e-5);
+    }
 }
