@@ -1517,22 +1517,10 @@ impl DrivingModel {
     }
 }
 
-fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
-    seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        .wrapping_add((k as u64) << 8)
-        .wrapping_add(stream)
-}
+use crate::learn::seed_for;
 
 fn measured(count: usize, of: usize) -> Measured {
-    Measured {
-        value: if of == 0 {
-            0.0
-        } else {
-            count as f64 / of as f64
-        },
-        count,
-        of,
-    }
+    Measured::new(count, of)
 }
 
 fn counts(labels: &[DriveLabel]) -> (usize, usize) {

@@ -279,7 +279,8 @@ pub struct Measured {
 }
 
 impl Measured {
-    fn new(count: usize, of: usize) -> Self {
+    /// `count / of` (0 when `of` is 0) with its counts.
+    pub fn new(count: usize, of: usize) -> Self {
         Self {
             value: if of == 0 {
                 0.0
@@ -407,7 +408,7 @@ fn standard_normal_quantile(p: f64) -> f64 {
 }
 
 /// A seed for stream `stream` of iteration `k` (independent draws per purpose).
-fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
+pub(crate) fn seed_for(seed: u64, k: usize, stream: u64) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add((k as u64) << 8)
         .wrapping_add(stream)
