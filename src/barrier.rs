@@ -1,6 +1,7 @@
 //! Closed-form constraint rows for the robot (SPEC §3–4): the relative-degree-2
 //! HOCBF of a disk (paper eq. "robotobs"), first-order CBFs for the speed
-//! limits, and the relaxed CLFs for heading and speed (paper eq. "robotdst").
+//! limits, the relaxed CLFs for heading and speed (paper eq. "robotdst"), and a
+//! minimum-braking-distance CBF used as a baseline by `montecarlo` ([`braking_row`]).
 //!
 //! Every hard row has the form `a1 u1 + a2 u2 + c >= 0` ([`Row`]). The generic
 //! automatic version is [`crate::hocbf`]; a test there checks that it equals
@@ -159,6 +160,51 @@ impl ClfRows {
             eps,
         }
     }
+}
+
+/// Minimum-braking-distance CBF of a disk (in the spirit of Ames et al., "Control
+/// barrier function based quadratic programs for safety critical systems", IEEE TAC
+/// 2017, and its adaptive-cruise-control example, ACC 2014): the robot must be able to
+/// stop before the safe circle by full braking,
+/// `b_brake = ||p - o|| - r - v² / (2 u2_max)`, relative degree 1 in `u2`:
+/// `b_brake' = v m / d - (v / u2_max) u2`, so the row is
+/// `-(v / u2_max) u2 + v m / d + k b_brake >= 0` (same `m`, `d` as [`circle_row`]).
+///
+/// ```
+/// use feasible::barrier::braking_row;
+/// // 10 m east of the centre, heading at it at 1 m/s: b_brake = 3 - 1 = 2, m/d = -1.
+/// let r = braking_row(&[10.0, 0.0, std::f64::consts::PI, 1.0], [0.0, 0.0], 7.0, 0.5, 1.0).unwrap();
+/// assert_eq!(r.a, [0.0, -2.0]);
+/// assert!((r.c - (-1.0 + 2.0)).abs() < 1e-12);
+/// ```
+pub fn braking_row(
+    s: &RobotState,
+    center: [f64; 2],
+    r: f64,
+    u2_max: f64,
+    k: f64,
+) -> Result<Row, RowError> {
+    let [x, y, theta, v] = *s;
+    if !(x.is_finite() && y.is_finite() && theta.is_finite() && v.is_finite()) {
+        return Err(RowError::NonFiniteState(*s));
+    }
+    let dx = x - center[0];
+    let dy = y - center[1];
+    let d = dx.hypot(dy);
+    if d < MIN_CENTRE_DISTANCE {
+        return Err(RowError::AtCentre {
+            distance: d,
+            x: center[0],
+            y: center[1],
+        });
+    }
+    let (sin, cos) = theta.sin_cos();
+    let m = dx * cos + dy * sin;
+    let b = d - r - v * v / (2.0 * u2_max);
+    Ok(Row {
+        a: [0.0, -v / u2_max],
+        c: v * m / d + k * b,
+    })
 }
 
 #[cfg(test)]

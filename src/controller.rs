@@ -15,7 +15,7 @@
 
 use thiserror::Error;
 
-use crate::barrier::{ClfRows, Row, RowError, circle_row, speed_rows, wrap_angle};
+use crate::barrier::{ClfRows, Row, RowError, braking_row, circle_row, speed_rows, wrap_angle};
 use crate::qp::{QpError, QpProblem, QpSolver, QpStatus};
 use crate::system::{RobotControl, RobotState};
 
@@ -233,6 +233,9 @@ pub struct ControllerSettings {
     pub soften_outside: bool,
     /// Weight of the slack of a relaxed learned row (default: 1e4).
     pub soft_weight: f64,
+    /// Gain `k` of a minimum-braking-distance CBF added beside every disk HOCBF
+    /// (default: `None`, no such row); see [`crate::barrier::braking_row`].
+    pub braking_cbf_gain: Option<f64>,
 }
 
 impl Default for ControllerSettings {
@@ -243,6 +246,7 @@ impl Default for ControllerSettings {
             relax_bounds: false,
             soften_outside: true,
             soft_weight: 1e4,
+            braking_cbf_gain: None,
         }
     }
 }
@@ -369,6 +373,10 @@ impl RobotController {
         for d in disks {
             self.hard
                 .push(circle_row(s, d.center, d.radius, g.p1, g.p2)?.row);
+            if let Some(k) = self.settings.braking_cbf_gain {
+                self.hard
+                    .push(braking_row(s, d.center, d.radius, lim.u2_max, k)?);
+            }
         }
         self.soft.resize(self.hard.len(), false);
         for l in learned {

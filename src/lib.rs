@@ -10,6 +10,7 @@ pub mod label;
 pub mod learn;
 pub mod lp2d;
 pub mod model;
+pub mod montecarlo;
 pub mod plot;
 pub mod qp;
 pub mod report;

@@ -41,6 +41,39 @@ enum Command {
     Bench(BenchArgs),
     /// Reproduce every experiment of the paper into DIR/report.html (the main job).
     Reproduce(ReproduceArgs),
+    /// Compare controllers (plain, learned, braking-distance CBF, tuned gains) on random maps.
+    Montecarlo(MontecarloArgs),
+}
+
+#[derive(clap::Args)]
+struct MontecarloArgs {
+    /// Built-in scenario name (robot-regular, robot-irregular) or a TOML file.
+    scenario: String,
+    /// Learned constraint (model file from `train`); repeat to compare several. Without
+    /// it, the scenario's default constraint is trained in-process (as `train SCENARIO`).
+    #[arg(long)]
+    constraint: Vec<String>,
+    /// Number of random episodes.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// Master seed (maps, starts, destinations, sensor seeds).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Print one JSON object `{"controllers": [...]}` instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Write montecarlo.svg and episodes.csv into this folder.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Gain k of the braking-distance CBF baseline.
+    #[arg(long, default_value_t = 1.0)]
+    braking_gain: f64,
+    /// Samples per point of the (p1, p2) grid that tunes the gains baseline.
+    #[arg(long, default_value_t = 10_000)]
+    grid_samples: usize,
 }
 
 #[derive(clap::Args)]
@@ -195,12 +228,16 @@ fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<Ty
 fn is_driving(name_or_path: &str) -> bool {
     name_or_path == "overtaking"
         || (Path::new(name_or_path).is_file()
-            && std::fs::read_to_string(name_or_path).is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
+            && std::fs::read_to_string(name_or_path)
+                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
 }
 
 fn run_simulate_driving(args: &SimulateArgs) -> Result<()> {
     if args.all_destinations || args.destination.is_some() || args.relax_bounds {
-        bail!("--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`", args.scenario);
+        bail!(
+            "--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`",
+            args.scenario
+        );
     }
     let scenario = DrivingScenario::load(&args.scenario)?;
     let model = match &args.constraint {
@@ -355,12 +392,19 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 fn run_train_driving(args: &TrainArgs, pool: &rayon::ThreadPool) -> Result<()> {
     if args.features.is_some() || args.figures.is_some() {
-        bail!("--features and --figures apply to robot scenarios, not to `{}`", args.scenario);
+        bail!(
+            "--features and --figures apply to robot scenarios, not to `{}`",
+            args.scenario
+        );
     }
     let scenario = DrivingScenario::load(&args.scenario)?;
     let bar = ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let model = pool.install(|| train_overtaking(&scenario, args.seed, &|phase| bar.set_message(phase.to_owned())))?;
+    let model = pool.install(|| {
+        train_overtaking(&scenario, args.seed, &|phase| {
+            bar.set_message(phase.to_owned())
+        })
+    })?;
     bar.finish_and_clear();
     print!("{}", format_table(&model.table, &model.evaluation));
     model.save(&args.out)?;
@@ -511,6 +555,125 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     Ok(())
 }
 
+fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
+    use feasible::montecarlo as mc;
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    if !(args.braking_gain.is_finite() && args.braking_gain > 0.0) {
+        bail!("--braking-gain must be a positive number");
+    }
+    if args.grid_samples == 0 {
+        bail!("--grid-samples must be at least 1");
+    }
+    let pool = thread_pool(args.threads)?;
+    let scenario = Scenario::load(&args.scenario)?;
+    let quiet = args.json;
+    pool.install(|| -> Result<()> {
+        let mut controllers = vec![mc::ControllerSpec::plain(&scenario)];
+        if args.constraint.is_empty() {
+            let bar = progress_bar(0, "train");
+            if quiet {
+                bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+            }
+            let tick = |phase: &str, done: usize, total: usize| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+                bar.set_message(phase.to_owned());
+            };
+            let c =
+                mc::train_constraint(&scenario, 1, &tick).map_err(|e| anyhow::anyhow!("{e}"))?;
+            bar.finish_and_clear();
+            controllers.push(mc::ControllerSpec::learned(
+                &scenario,
+                "learned (trained in-process, seed 1)",
+                vec![c],
+            ));
+        } else {
+            for path in &args.constraint {
+                let model = ModelFile::load(path)?;
+                let features = format!("{:?}", model.feature_map()).to_lowercase();
+                let stem = Path::new(path)
+                    .file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| path.clone());
+                let name = format!("learned {features} ({stem})");
+                controllers.push(mc::ControllerSpec::learned(
+                    &scenario,
+                    &name,
+                    vec![model.constraint_for(&scenario)?],
+                ));
+            }
+        }
+        controllers.push(mc::ControllerSpec::braking(&scenario, args.braking_gain));
+        let grid = mc::gain_grid(
+            &scenario,
+            mc::DEFAULT_P1,
+            mc::DEFAULT_P2,
+            args.grid_samples,
+            args.seed,
+        )?;
+        if !quiet {
+            eprintln!(
+                "gain grid (training band, horizon 1, {} samples):",
+                args.grid_samples
+            );
+            for g in &grid {
+                eprintln!(
+                    "  p1={:<4} p2={:<5} admissible {:>6}  infeasible {:>5}  rate {:.4}",
+                    g.p1,
+                    g.p2,
+                    g.admissible,
+                    g.infeasible,
+                    g.rate()
+                );
+            }
+        }
+        if let Some(best) = mc::best_gains(&grid) {
+            controllers.push(mc::ControllerSpec::gains(&scenario, best.p1, best.p2));
+        }
+        let settings = mc::MonteCarloSettings {
+            episodes: args.episodes,
+            seed: args.seed,
+            map: mc::MapSpec::for_scenario(&scenario),
+        };
+        let bar = progress_bar(args.episodes as u64, "episodes");
+        if quiet {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let result = mc::run(&scenario, &controllers, &settings, &|| bar.inc(1))?;
+        bar.finish_and_clear();
+        if let Some(dir) = &args.out {
+            create_dir(dir)?;
+            write_file(
+                dir,
+                "episodes.csv",
+                mc::episodes_csv(&result, &controllers).as_bytes(),
+            )?;
+            let picked = mc::sample_episodes(&result, 9);
+            let svg = mc::montecarlo_svg(&scenario, &controllers, &result, &picked)?;
+            write_file(dir, "montecarlo.svg", svg.as_bytes())?;
+        }
+        if args.json {
+            println!("{}", serde_json::json!({ "controllers": result.summaries }));
+        } else {
+            println!(
+                "{}: {} episodes, seed {}",
+                scenario.name, args.episodes, args.seed
+            );
+            print!("{}", mc::format_summaries(&result.summaries));
+            if let Some(dir) = &args.out {
+                println!(
+                    "written: {}, {}",
+                    dir.join("montecarlo.svg").display(),
+                    dir.join("episodes.csv").display()
+                );
+            }
+        }
+        Ok(())
+    })
+}
+
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     if threads == Some(0) {
         bail!("--threads must be at least 1");
@@ -531,6 +694,7 @@ fn main() -> ExitCode {
         Command::Evaluate(a) => run_evaluate(a),
         Command::Bench(a) => run_bench(a),
         Command::Reproduce(a) => run_reproduce(a),
+        Command::Montecarlo(a) => run_montecarlo(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

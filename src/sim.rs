@@ -10,7 +10,8 @@ use rand_chacha::ChaCha8Rng;
 use thiserror::Error;
 
 use crate::controller::{
-    ActiveDisk, ActiveLearned, ControlError, FeatureMap, QpOutcome, Quadratic4, RobotController,
+    ActiveDisk, ActiveLearned, ControlError, ControllerSettings, FeatureMap, QpOutcome, Quadratic4,
+    RobotController,
 };
 use crate::scenario::Scenario;
 use crate::sensor::{disk_in_sector, draw_range};
@@ -120,6 +121,18 @@ pub fn simulate(
     constraints: &[TypeConstraint],
     spec: &RunSpec,
 ) -> Result<Trajectory, SimError> {
+    let settings = scenario.controller_settings(spec.relax_bounds);
+    simulate_with_settings(scenario, constraints, spec, settings)
+}
+
+/// [`simulate`] with explicit controller settings (gains, limits, optional rows) in
+/// place of the scenario's; `spec.relax_bounds` is ignored in favour of `settings`.
+pub fn simulate_with_settings(
+    scenario: &Scenario,
+    constraints: &[TypeConstraint],
+    spec: &RunSpec,
+    settings: ControllerSettings,
+) -> Result<Trajectory, SimError> {
     for c in constraints {
         if c.type_index >= scenario.types.len() {
             return Err(SimError::BadType(c.type_index, scenario.types.len()));
@@ -134,8 +147,7 @@ pub fn simulate(
         .collect();
     let max_rows = disks_of.iter().map(Vec::len).sum::<usize>()
         + n_obs * constraints.iter().map(|c| c.surfaces.len()).sum::<usize>();
-    let mut controller =
-        RobotController::new(scenario.controller_settings(spec.relax_bounds), max_rows);
+    let mut controller = RobotController::new(settings, max_rows);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let sensor = scenario.sensor;
     let mut sensed = vec![false; n_obs];
