@@ -620,17 +620,23 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
             );
             for g in &grid {
                 eprintln!(
-                    "  p1={:<4} p2={:<5} admissible {:>6}  infeasible {:>5}  rate {:.4}",
+                    "  p1={:<4} p2={:<4} admissible {:>6}  infeasible {:>5}  rate {:.4}  inadmissible-or-infeasible {:.4}",
                     g.p1,
                     g.p2,
                     g.admissible,
                     g.infeasible,
-                    g.rate()
+                    g.rate(),
+                    g.failure_share()
                 );
             }
         }
-        if let Some(best) = mc::best_gains(&grid) {
-            controllers.push(mc::ControllerSpec::gains(&scenario, best.p1, best.p2));
+        for (criterion, why) in [
+            (mc::GainCriterion::Rate, "by-rate"),
+            (mc::GainCriterion::FailureShare, "by-failure-share"),
+        ] {
+            if let Some(best) = mc::best_gains(&grid, criterion) {
+                controllers.push(mc::ControllerSpec::gains(&scenario, best.p1, best.p2, why));
+            }
         }
         let settings = mc::MonteCarloSettings {
             episodes: args.episodes,

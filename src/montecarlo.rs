@@ -357,12 +357,12 @@ impl ControllerSpec {
     }
 
     /// The plain QP with gains `p1`, `p2`.
-    pub fn gains(scenario: &Scenario, p1: f64, p2: f64) -> Self {
+    pub fn gains(scenario: &Scenario, p1: f64, p2: f64, why: &str) -> Self {
         let mut settings = scenario.controller_settings(false);
         settings.gains.p1 = p1;
         settings.gains.p2 = p2;
         Self {
-            name: format!("tuned-gains (p1={p1}, p2={p2})"),
+            name: format!("tuned-gains {why} (p1={p1}, p2={p2})"),
             settings,
             constraints: Vec::new(),
         }
@@ -415,6 +415,9 @@ pub struct ControllerSummary {
     pub mean_arrival_time: Option<f64>,
     /// Mean of the per-episode min clearance.
     pub mean_min_clearance: f64,
+    /// Smallest per-episode min clearance (shows how deep a collision went; not in `--json`).
+    #[serde(skip)]
+    pub worst_min_clearance: f64,
 }
 
 impl ControllerSummary {
@@ -434,6 +437,10 @@ impl ControllerSummary {
             mean_arrival_time: (!arrivals.is_empty())
                 .then(|| arrivals.iter().sum::<f64>() / arrivals.len() as f64),
             mean_min_clearance: outcomes.iter().map(|o| o.min_clearance).sum::<f64>() / n as f64,
+            worst_min_clearance: outcomes
+                .iter()
+                .map(|o| o.min_clearance)
+                .fold(f64::INFINITY, f64::min),
         }
     }
 }
@@ -534,6 +541,8 @@ pub struct GridPoint {
     pub p1: f64,
     /// `alpha2` gain.
     pub p2: f64,
+    /// States sampled (all in the band, so all with `b >= 0`).
+    pub samples: usize,
     /// Sampled states admissible under these gains (SPEC §8: `b, psi1 >= 0`).
     pub admissible: usize,
     /// Of those, infeasible at horizon 1 (the first QP has no solution).
@@ -549,12 +558,32 @@ impl GridPoint {
             self.infeasible as f64 / self.admissible as f64
         }
     }
+
+    /// Share of the sampled states that are inadmissible (`psi1 < 0`) or
+    /// infeasible: the rate without the reward for shrinking the admissible set.
+    pub fn failure_share(&self) -> f64 {
+        if self.samples == 0 {
+            f64::NAN
+        } else {
+            (self.samples - self.admissible + self.infeasible) as f64 / self.samples as f64
+        }
+    }
 }
 
-/// The default grid of [`gain_grid`]: `p1` in {0.5, 1, 2}, `p2` in {0.1, 0.25, 0.5, 1}.
-pub const DEFAULT_P1: &[f64] = &[0.5, 1.0, 2.0];
+/// How [`best_gains`] ranks grid points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GainCriterion {
+    /// The in-band infeasibility rate of SPEC §9 (among admissible states).
+    Rate,
+    /// [`GridPoint::failure_share`].
+    FailureShare,
+}
+
+/// The default grid of [`gain_grid`]: `p1` in {0.25, 0.5, 1, 2}, `p2` in
+/// {0.25, 0.5, 1, 2} (the SPEC §3 default `(2, 0.5)` is a grid point).
+pub const DEFAULT_P1: &[f64] = &[0.25, 0.5, 1.0, 2.0];
 /// See [`DEFAULT_P1`].
-pub const DEFAULT_P2: &[f64] = &[0.1, 0.25, 0.5, 1.0];
+pub const DEFAULT_P2: &[f64] = &[0.25, 0.5, 1.0, 2.0];
 
 /// Infeasibility rate of the plain QP on the scenario's training band (SPEC §7
 /// sampling, horizon 1, no learned rows) for every `(p1, p2)`, on the same
@@ -594,6 +623,7 @@ pub fn gain_grid(
             out.push(GridPoint {
                 p1,
                 p2,
+                samples,
                 admissible,
                 infeasible,
             });
@@ -602,20 +632,24 @@ pub fn gain_grid(
     Ok(out)
 }
 
-/// The grid point with the lowest rate; ties go to the larger admissible set
-/// (the less conservative gains), then to grid order.
-pub fn best_gains(grid: &[GridPoint]) -> Option<&GridPoint> {
-    grid.iter()
-        .filter(|g| g.admissible > 0)
-        .fold(None, |best: Option<&GridPoint>, g| match best {
-            Some(b)
-                if (b.rate(), std::cmp::Reverse(b.admissible))
-                    <= (g.rate(), std::cmp::Reverse(g.admissible)) =>
-            {
-                Some(b)
-            }
-            _ => Some(g),
-        })
+/// The grid point ranked first by `criterion` (lowest value); ties go to the
+/// larger admissible set (the less conservative gains), then to grid order.
+pub fn best_gains(grid: &[GridPoint], criterion: GainCriterion) -> Option<&GridPoint> {
+    let key = |g: &GridPoint| match criterion {
+        GainCriterion::Rate => g.rate(),
+        GainCriterion::FailureShare => g.failure_share(),
+    };
+    let mut best: Option<&GridPoint> = None;
+    for g in grid.iter().filter(|g| g.admissible > 0) {
+        let better = match best {
+            None => true,
+            Some(b) => key(g) < key(b) || (key(g) == key(b) && g.admissible > b.admissible),
+        };
+        if better {
+            best = Some(g);
+        }
+    }
+    best
 }
 
 /// The controller table printed by the CLI.
@@ -627,14 +661,15 @@ pub fn format_summaries(summaries: &[ControllerSummary]) -> String {
         .unwrap_or(10)
         .max(10);
     let mut out = format!(
-        "{:<w$}  {:>8}  {:>10}  {:>10}  {:>14}  {:>12}  {:>14}\n",
+        "{:<w$}  {:>8}  {:>10}  {:>10}  {:>14}  {:>12}  {:>12}  {:>12}\n",
         "controller",
         "episodes",
         "infeasible",
         "collisions",
         "arrived",
         "mean t_arr",
-        "mean min clr"
+        "mean min clr",
+        "worst clr"
     );
     for s in summaries {
         let pct = if s.episodes > 0 {
@@ -643,7 +678,7 @@ pub fn format_summaries(summaries: &[ControllerSummary]) -> String {
             0.0
         };
         out.push_str(&format!(
-            "{:<w$}  {:>8}  {:>10}  {:>10}  {:>14}  {:>12}  {:>14.3}\n",
+            "{:<w$}  {:>8}  {:>10}  {:>10}  {:>14}  {:>12}  {:>12.3}  {:>12.3e}\n",
             s.name,
             s.episodes,
             s.infeasible,
@@ -653,6 +688,7 @@ pub fn format_summaries(summaries: &[ControllerSummary]) -> String {
                 .map(|t| format!("{t:.1} s"))
                 .unwrap_or_else(|| "-".into()),
             s.mean_min_clearance,
+            s.worst_min_clearance,
         ));
     }
     out
@@ -899,7 +935,7 @@ mod tests {
         let controllers = [
             ControllerSpec::plain(&s),
             ControllerSpec::braking(&s, 1.0),
-            ControllerSpec::gains(&s, 1.0, 0.25),
+            ControllerSpec::gains(&s, 1.0, 0.25, "test"),
         ];
         let settings = MonteCarloSettings {
             episodes,
@@ -953,7 +989,7 @@ mod tests {
             &[
                 ControllerSpec::plain(&regular()),
                 ControllerSpec::braking(&regular(), 1.0),
-                ControllerSpec::gains(&regular(), 1.0, 0.25),
+                ControllerSpec::gains(&regular(), 1.0, 0.25, "test"),
             ],
         );
         assert_eq!(csv.lines().count(), 1 + 20 * 3);
@@ -970,8 +1006,17 @@ mod tests {
         for g in &grid {
             assert!(g.admissible > 0 && g.infeasible <= g.admissible);
         }
-        let best = best_gains(&grid).unwrap();
+        let best = best_gains(&grid, GainCriterion::Rate).unwrap();
         assert!(grid.iter().all(|g| best.rate() <= g.rate()));
+        let best = best_gains(&grid, GainCriterion::FailureShare).unwrap();
+        assert!(
+            grid.iter()
+                .all(|g| best.failure_share() <= g.failure_share())
+        );
+        assert!(
+            grid.iter()
+                .all(|g| g.failure_share() >= g.rate() * g.admissible as f64 / 400.0)
+        );
         assert!(gain_grid(&s, &[0.0], &[1.0], 10, 3).is_err());
     }
 
