@@ -1023,7 +1023,7 @@ mod tests {
     #[test]
     fn grid_figure_nests_tiles() {
         let svg = grid_svg(
-            &["<svg width=\"10\" height=\"20\" viewBox=\"0 0 40 80\">a</svg>".to_owned(); 4],
+            &vec!["<svg width=\"10\" height=\"20\" viewBox=\"0 0 40 80\">a</svg>".to_owned(); 4],
             3,
         );
         assert!(svg.starts_with("<svg width=\"30\" height=\"40\""));
