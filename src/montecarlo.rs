@@ -779,7 +779,8 @@ pub fn montecarlo_svg(
         let paths = controllers
             .iter()
             .zip(&trajectories)
-            .map(|(c, t)| {
+            .enumerate()
+            .map(|(k, (c, t))| {
                 let points: Vec<(f64, f64)> =
                     t.steps.iter().map(|s| (s.state[0], s.state[1])).collect();
                 let failed = t.infeasible_at.is_some() || t.min_clearance < 0.0;
@@ -787,7 +788,8 @@ pub fn montecarlo_svg(
                     label: c.name.clone(),
                     failed_at: if failed { points.last().copied() } else { None },
                     points,
-                    destination: Some((ep.destination[0], ep.destination[1])),
+                    // One star per map (the plot labels it with the path's name).
+                    destination: (k == 0).then_some((ep.destination[0], ep.destination[1])),
                 }
             })
             .collect();
@@ -836,6 +838,8 @@ fn grid_svg(tiles: &[String], cols: usize) -> String {
         let x = (k % cols) as f64 * w;
         let y = (k / cols) as f64 * h;
         let body = t.strip_prefix("<svg ").unwrap_or(t);
+        // A CSS size on a nested <svg> overrides its x/y placement in some renderers.
+        let body = body.replacen(" style=\"max-width:100%;height:auto\"", "", 1);
         out.push_str(&format!("<svg x=\"{x}\" y=\"{y}\" {body}\n"));
     }
     out.push_str("</svg>\n");
