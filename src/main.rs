@@ -228,16 +228,12 @@ fn load_constraints(scenario: &Scenario, path: &Option<String>) -> Result<Vec<Ty
 fn is_driving(name_or_path: &str) -> bool {
     name_or_path == "overtaking"
         || (Path::new(name_or_path).is_file()
-            && std::fs::read_to_string(name_or_path)
-                .is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
+            && std::fs::read_to_string(name_or_path).is_ok_and(|t| t.lines().any(|l| l.trim() == "[road]")))
 }
 
 fn run_simulate_driving(args: &SimulateArgs) -> Result<()> {
     if args.all_destinations || args.destination.is_some() || args.relax_bounds {
-        bail!(
-            "--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`",
-            args.scenario
-        );
+        bail!("--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`", args.scenario);
     }
     let scenario = DrivingScenario::load(&args.scenario)?;
     let model = match &args.constraint {
@@ -392,19 +388,12 @@ fn progress_bar(total: u64, what: &str) -> ProgressBar {
 
 fn run_train_driving(args: &TrainArgs, pool: &rayon::ThreadPool) -> Result<()> {
     if args.features.is_some() || args.figures.is_some() {
-        bail!(
-            "--features and --figures apply to robot scenarios, not to `{}`",
-            args.scenario
-        );
+        bail!("--features and --figures apply to robot scenarios, not to `{}`", args.scenario);
     }
     let scenario = DrivingScenario::load(&args.scenario)?;
     let bar = ProgressBar::new_spinner();
     bar.enable_steady_tick(std::time::Duration::from_millis(200));
-    let model = pool.install(|| {
-        train_overtaking(&scenario, args.seed, &|phase| {
-            bar.set_message(phase.to_owned())
-        })
-    })?;
+    let model = pool.install(|| train_overtaking(&scenario, args.seed, &|phase| bar.set_message(phase.to_owned())))?;
     bar.finish_and_clear();
     print!("{}", format_table(&model.table, &model.evaluation));
     model.save(&args.out)?;

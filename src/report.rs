@@ -474,10 +474,7 @@ pub fn reproduce(
     for (name, model) in [("plain", None), ("learned", Some(&drive_model))] {
         let dir = opts.out.join(format!("overtaking_{name}"));
         let report = crate::driving::run_overtaking(&driving, model, &dir)?;
-        for (file, what) in [
-            ("snapshots.svg", "snapshots at 1, 3, 7, 10 s"),
-            ("controls.svg", "controls"),
-        ] {
+        for (file, what) in [("snapshots.svg", "snapshots at 1, 3, 7, 10 s"), ("controls.svg", "controls")] {
             let svg = std::fs::read_to_string(dir.join(file)).map_err(|source| IoError::Os {
                 path: dir.join(file),
                 source,
@@ -501,10 +498,7 @@ pub fn reproduce(
 
     let reproduction = Reproduction {
         overtaking: overtaking_study,
-        overtaking_runs: overtaking
-            .iter()
-            .map(|(n, r)| (n.clone(), r.summary(), r.succeeded(driving.ego.v_desired)))
-            .collect(),
+        overtaking_runs: overtaking.iter().map(|(n, r)| (n.clone(), r.summary(), r.succeeded(driving.ego.v_desired))).collect(),
         regular: reg_study,
         regular_polar: polar_study,
         irregular: irr_study,
@@ -893,11 +887,7 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         html_escape(&format_table(&r.overtaking.table, &r.overtaking.evaluation)),
         r.overtaking_runs
             .iter()
-            .map(|(n, s, ok)| format!(
-                "<li>{}: {} (overtook: {ok})</li>",
-                html_escape(n),
-                html_escape(s)
-            ))
+            .map(|(n, s, ok)| format!("<li>{}: {} (overtook: {ok})</li>", html_escape(n), html_escape(s)))
             .collect::<String>()
     );
     let _ = writeln!(
