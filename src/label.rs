@@ -276,7 +276,9 @@ mod tests {
             infeasible += usize::from(!lp);
             assert_eq!(lp, *label == Label::Feasible, "state {z:?}");
         }
-        eprintln!("label vs exact LP: {checked} admissible states agree, {infeasible} infeasible, {near} within 1e-7 of the boundary skipped");
+        eprintln!(
+            "label vs exact LP: {checked} admissible states agree, {infeasible} infeasible, {near} within 1e-7 of the boundary skipped"
+        );
         assert!(checked > 90_000, "{checked}");
         assert!(near < 10, "{near} states near the boundary");
         let rate = infeasible as f64 / checked as f64;
