@@ -215,10 +215,15 @@ pub fn run(
                 value: e.to_string(),
                 expected: "a thread pool".into(),
             })?;
-        let t0 = Instant::now();
-        let labels = pool.install(|| setting.label_all(&states))?;
-        std::hint::black_box(labels);
-        Ok(n as f64 / t0.elapsed().as_secs_f64())
+        // Best of three runs: the first also pays for page faults and a cold cache.
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t0 = Instant::now();
+            let labels = pool.install(|| setting.label_all(&states))?;
+            std::hint::black_box(labels);
+            best = best.min(t0.elapsed().as_secs_f64());
+        }
+        Ok(n as f64 / best)
     };
     let n1 = if quick { 20_000 } else { 200_000 };
     let n60 = if quick { 1_000 } else { 10_000 };

@@ -186,8 +186,10 @@ impl LabelSetting {
 
     /// Labels many states in parallel; the result does not depend on the thread count.
     pub fn label_all(&self, states: &[[f64; 4]]) -> Result<Vec<Label>, ControlError> {
+        // Chunks of at least 256 states amortise the per-task controller set-up.
         states
             .par_iter()
+            .with_min_len(256)
             .map_init(|| self.controller(), |ctl, z| self.label(ctl, z))
             .collect()
     }
