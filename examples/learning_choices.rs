@@ -1,3 +1,8 @@
+//! The measurement behind the learning defaults (README "Design decisions"):
+//! trains with the given choices and runs destinations a-h under sensor seeds 0-2.
+//!
+//! `cargo run --release --example learning_choices -- SCENARIO COMBINE NEG_WEIGHT SEED C BOUNDARY_SHARE BOUNDARY_HORIZON`
+//! (defaults: robot-regular replace 1 1 1 0.5 1); `POLAR=1` selects the polar features.
 use feasible::label::LabelSetting;
 use feasible::learn::{Combine, LearnSettings, quadratic4, train};
 use feasible::scenario::Scenario;
@@ -5,7 +10,7 @@ use feasible::sim::{RunSpec, TypeConstraint, simulate};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let name = args.get(1).cloned().unwrap_or("robot-regular".into());
-    let combine = args.get(2).cloned().unwrap_or("join".into());
+    let combine = args.get(2).cloned().unwrap_or("replace".into());
     let wneg: f64 = args.get(3).map(|s| s.parse().unwrap()).unwrap_or(1.0);
     let seed: u64 = args.get(4).map(|s| s.parse().unwrap()).unwrap_or(1);
     let sc = Scenario::load(&name).unwrap();
