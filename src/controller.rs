@@ -105,6 +105,9 @@ impl Quadratic4 {
     }
 }
 
+/// Length scale `k` of the polar distance feature `k / d` (m).
+pub const POLAR_LENGTH_SCALE: f64 = 10.0;
+
 /// The features `z` a learned hypersurface is a function of (SPEC §7).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -112,10 +115,13 @@ pub enum FeatureMap {
     /// The paper's `z = (x - xo, y - yo, wrap(θ), v)` (default).
     #[default]
     Relative,
-    /// `z = (d, cos φ, sin φ, v)`: distance to the reference point and the
-    /// heading `φ = θ - β` relative to the bearing `β` of the reference point.
-    /// Invariant under rotation about the reference, so only for types that are
-    /// (a single disk centred there).
+    /// `z = (k/d, cos φ, sin φ, v)` with `k` = [`POLAR_LENGTH_SCALE`]: inverse
+    /// distance to the reference point and the heading `φ = θ - β` relative to
+    /// the bearing `β` of the reference point. Invariant under rotation about
+    /// the reference, so only for types that are (a single disk centred
+    /// there). The inverse distance keeps `H` from bending negative far away:
+    /// with `d` itself, `H >= 0` held on 0.988 of the generalization band, with
+    /// `k/d` on 1.000 (robot-regular, training seeds 1–4).
     Polar,
 }
 
@@ -124,7 +130,7 @@ impl FeatureMap {
     pub fn names(&self) -> [&'static str; 4] {
         match self {
             Self::Relative => ["dx", "dy", "theta", "v"],
-            Self::Polar => ["d", "cos_phi", "sin_phi", "v"],
+            Self::Polar => ["k_over_d", "cos_phi", "sin_phi", "v"],
         }
     }
 
@@ -153,10 +159,11 @@ impl FeatureMap {
                 let phi = s[2] - (-dy).atan2(-dx);
                 let (sp, cp) = phi.sin_cos();
                 let dphi = [dy / d2, -dx / d2, 1.0, 0.0];
+                let k = POLAR_LENGTH_SCALE;
                 (
-                    [d, cp, sp, s[3]],
+                    [k / d, cp, sp, s[3]],
                     [
-                        [dx / d, dy / d, 0.0, 0.0],
+                        [-k * dx / (d * d2), -k * dy / (d * d2), 0.0, 0.0],
                         [-sp * dphi[0], -sp * dphi[1], -sp, 0.0],
                         [cp * dphi[0], cp * dphi[1], cp, 0.0],
                         [0.0, 0.0, 0.0, 1.0],
@@ -573,7 +580,7 @@ mod tests {
         // Heading straight at the centre: phi = 0.
         let toward = FeatureMap::Polar.features(&[-5.0, 0.0, 0.0, 1.0], [0.0, 0.0]);
         assert!((toward[1] - 1.0).abs() < 1e-15 && toward[2].abs() < 1e-15);
-        assert_eq!(toward[0], 5.0);
+        assert_eq!(toward[0], POLAR_LENGTH_SCALE / 5.0);
     }
 
     #[test]

@@ -122,7 +122,7 @@ struct TrainArgs {
     #[arg(long)]
     figures: Option<PathBuf>,
     /// Features of the hypersurface: `relative` (the paper's dx,dy,theta,v) or `polar`
-    /// (d, cos phi, sin phi, v: rotation-invariant, for single-disk types). Default: the scenario's.
+    /// (10/d, cos phi, sin phi, v: rotation-invariant, for single-disk types). Default: the scenario's.
     #[arg(long, value_parser = parse_features)]
     features: Option<FeatureMap>,
 }

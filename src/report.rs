@@ -830,7 +830,7 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     );
     let _ = writeln!(
         md,
-        "## Table I with polar features (ours: d, cos phi, sin phi, v)\n\n{}",
+        "## Table I with polar features (ours: 10/d, cos phi, sin phi, v)\n\n{}",
         md_table(&TABLE_HEADER, &t1p)
     );
     let _ = writeln!(
@@ -879,7 +879,7 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     );
     let _ = writeln!(
         h,
-        "<h2 id=\"table1-polar\">Table I with polar features (ours: d, cos φ, sin φ, v)</h2>\n{}",
+        "<h2 id=\"table1-polar\">Table I with polar features (ours: 10/d, cos φ, sin φ, v)</h2>\n{}",
         html_table(&TABLE_HEADER, &t1p)
     );
     let _ = writeln!(
