@@ -23,6 +23,7 @@ use crate::controller::{
     RobotController,
 };
 use crate::scenario::{Scenario, ScenarioError, TrainingSpec, type_disks_at};
+use crate::sim::TypeConstraint;
 use crate::system::{RobotState, unicycle_exact_step};
 
 /// A label (SPEC §8).
@@ -112,6 +113,13 @@ impl LabelSetting {
             theta: t.theta,
             speed: t.speed,
         })
+    }
+
+    /// Puts a learned constraint's hypersurfaces, with their features, into the QP
+    /// and the admissibility test.
+    pub fn apply_constraint(&mut self, constraint: TypeConstraint) {
+        self.surfaces = constraint.surfaces;
+        self.features = constraint.features;
     }
 
     /// World state of relative features `z`.

@@ -351,10 +351,9 @@ fn run_label(args: LabelArgs) -> Result<()> {
     }
     let scenario = Scenario::load(&args.scenario)?;
     let mut setting = LabelSetting::from_scenario(&scenario, Some(args.horizon))?;
-    setting.surfaces = load_constraints(&scenario, &args.constraint)?
-        .into_iter()
-        .flat_map(|c| c.surfaces)
-        .collect();
+    if let Some(c) = load_constraints(&scenario, &args.constraint)?.pop() {
+        setting.apply_constraint(c);
+    }
     let (text, name) = match &args.input {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -465,7 +464,7 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let scenario = Scenario::load(&args.scenario)?;
     let mut setting = LabelSetting::from_scenario(&scenario, None)?;
     let model = ModelFile::load(&args.constraint)?;
-    setting.surfaces = model.constraint_for(&scenario)?.surfaces;
+    setting.apply_constraint(model.constraint_for(&scenario)?);
     let generalization_band = scenario
         .training
         .as_ref()

@@ -102,3 +102,49 @@ fn quick_reproduction_writes_every_table_and_figure() {
         feasible::model::ModelFile::load(out.join(m).to_str().unwrap()).unwrap();
     }
 }
+
+/// `evaluate` and `label` use the model's features (a polar model read as relative
+/// features would report nonsense).
+#[test]
+fn evaluate_and_label_use_the_model_features() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("polar.json");
+    let bin = env!("CARGO_BIN_EXE_feasible");
+    let train = Command::new(bin)
+        .args(["train", "robot-regular", "--features", "polar", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(
+        train.status.success(),
+        "{}",
+        String::from_utf8_lossy(&train.stderr)
+    );
+    let eval = Command::new(bin)
+        .args([
+            "evaluate",
+            "robot-regular",
+            "--samples",
+            "5000",
+            "--constraint",
+        ])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(eval.status.success());
+    let text = String::from_utf8_lossy(&eval.stdout);
+    let rate: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("in-band infeasibility rate: "))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no rate in {text}"));
+    assert!(rate < 0.002, "{text}");
+    let coverage: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("coverage: "))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|r| r.parse().ok())
+        .unwrap_or_else(|| panic!("no coverage in {text}"));
+    assert!(coverage > 0.8, "{text}");
+}
