@@ -59,6 +59,45 @@ pub enum RowError {
 /// Smallest distance to a disk centre at which its row is evaluated.
 pub const MIN_CENTRE_DISTANCE: f64 = 1e-9;
 
+/// The robot's position and heading relative to a disk centre, shared by the disk rows.
+struct DiskGeometry {
+    dx: f64,
+    dy: f64,
+    /// `||p - o||`.
+    d: f64,
+    sin: f64,
+    cos: f64,
+    /// `dx cos θ + dy sin θ`.
+    m: f64,
+}
+
+/// Checks the state is finite and away from the centre, then computes [`DiskGeometry`].
+fn disk_geometry(s: &RobotState, center: [f64; 2]) -> Result<DiskGeometry, RowError> {
+    let [x, y, theta, v] = *s;
+    if !(x.is_finite() && y.is_finite() && theta.is_finite() && v.is_finite()) {
+        return Err(RowError::NonFiniteState(*s));
+    }
+    let dx = x - center[0];
+    let dy = y - center[1];
+    let d = dx.hypot(dy);
+    if d < MIN_CENTRE_DISTANCE {
+        return Err(RowError::AtCentre {
+            distance: d,
+            x: center[0],
+            y: center[1],
+        });
+    }
+    let (sin, cos) = theta.sin_cos();
+    Ok(DiskGeometry {
+        dx,
+        dy,
+        d,
+        sin,
+        cos,
+        m: dx * cos + dy * sin,
+    })
+}
+
 /// HOCBF row of a disk of safe radius `r` at `o` (SPEC §3), linear class-K gains `p1`, `p2`.
 ///
 /// With `dx = x - ox`, `dy = y - oy`, `d = ||p - o||`, `m = dx cos θ + dy sin θ`:
@@ -81,22 +120,15 @@ pub fn circle_row(
     p1: f64,
     p2: f64,
 ) -> Result<CircleRow, RowError> {
-    let [x, y, theta, v] = *s;
-    if !(x.is_finite() && y.is_finite() && theta.is_finite() && v.is_finite()) {
-        return Err(RowError::NonFiniteState(*s));
-    }
-    let dx = x - center[0];
-    let dy = y - center[1];
-    let d = dx.hypot(dy);
-    if d < MIN_CENTRE_DISTANCE {
-        return Err(RowError::AtCentre {
-            distance: d,
-            x: center[0],
-            y: center[1],
-        });
-    }
-    let (sin, cos) = theta.sin_cos();
-    let m = dx * cos + dy * sin;
+    let DiskGeometry {
+        dx,
+        dy,
+        d,
+        sin,
+        cos,
+        m,
+    } = disk_geometry(s, center)?;
+    let v = s[3];
     let inv_d = 1.0 / d;
     let b = d - r;
     let b_dot = v * m * inv_d;
@@ -184,22 +216,8 @@ pub fn braking_row(
     u2_max: f64,
     k: f64,
 ) -> Result<Row, RowError> {
-    let [x, y, theta, v] = *s;
-    if !(x.is_finite() && y.is_finite() && theta.is_finite() && v.is_finite()) {
-        return Err(RowError::NonFiniteState(*s));
-    }
-    let dx = x - center[0];
-    let dy = y - center[1];
-    let d = dx.hypot(dy);
-    if d < MIN_CENTRE_DISTANCE {
-        return Err(RowError::AtCentre {
-            distance: d,
-            x: center[0],
-            y: center[1],
-        });
-    }
-    let (sin, cos) = theta.sin_cos();
-    let m = dx * cos + dy * sin;
+    let DiskGeometry { d, m, .. } = disk_geometry(s, center)?;
+    let v = s[3];
     let b = d - r - v * v / (2.0 * u2_max);
     Ok(Row {
         a: [0.0, -v / u2_max],

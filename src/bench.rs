@@ -278,15 +278,9 @@ pub fn run(
 
     progress("train robot-regular");
     let t0 = Instant::now();
-    let generalization = |s: &Scenario| {
-        s.training
-            .as_ref()
-            .map(|t| t.generalization_band)
-            .unwrap_or([13.0, 32.0])
-    };
     train(
         &reg_setting,
-        generalization(&regular),
+        regular.generalization_band(),
         &reg_learn,
         1,
         &|_, _, _| {},
@@ -299,7 +293,7 @@ pub fn run(
         let t0 = Instant::now();
         train(
             &irr_setting,
-            generalization(&irregular),
+            irregular.generalization_band(),
             &irr_learn,
             1,
             &|_, _, _| {},

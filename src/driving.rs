@@ -1751,10 +1751,7 @@ mod tests {
             2
         }
         fn drift<D: Scalar>(&self, x: &[D], out: &mut [D]) {
-            out[0] = x[3] * x[2].cos();
-            out[1] = x[3] * x[2].sin();
-            out[2] = D::from(0.0);
-            out[3] = D::from(0.0);
+            crate::system::Unicycle.drift(&x[..4], &mut out[..4]);
             out[4] = D::from(self.vo[0]);
             out[5] = D::from(self.vo[1]);
         }

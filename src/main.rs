@@ -430,7 +430,7 @@ fn run_train(args: TrainArgs) -> Result<()> {
             bar.set_position(done as u64);
             bar.set_message(phase.to_owned());
         };
-        let generalization_band = scenario.training.as_ref().map(|t| t.generalization_band).unwrap_or([13.0, 32.0]);
+        let generalization_band = scenario.generalization_band();
         let trained = train(&setting, generalization_band, &learn, args.seed, &tick)?;
         bar.finish_and_clear();
         Ok((setting, learn, trained))
@@ -465,11 +465,7 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let mut setting = LabelSetting::from_scenario(&scenario, None)?;
     let model = ModelFile::load(&args.constraint)?;
     setting.apply_constraint(model.constraint_for(&scenario)?);
-    let generalization_band = scenario
-        .training
-        .as_ref()
-        .map(|t| t.generalization_band)
-        .unwrap_or([13.0, 32.0]);
+    let generalization_band = scenario.generalization_band();
     let e = evaluate(
         &setting,
         generalization_band,

@@ -854,11 +854,7 @@ pub fn train_constraint(
     progress: crate::learn::Progress<'_>,
 ) -> Result<TypeConstraint, Box<dyn std::error::Error + Send + Sync>> {
     let (setting, learn) = crate::model::training_setup(scenario)?;
-    let band = scenario
-        .training
-        .as_ref()
-        .map(|t| t.generalization_band)
-        .unwrap_or([13.0, 32.0]);
+    let band = scenario.generalization_band();
     let trained = crate::learn::train(&setting, band, &learn, seed, progress)?;
     let model = crate::model::model_file(scenario, &setting, &learn, &trained, seed)?;
     Ok(model.constraint_for(scenario)?)

@@ -189,11 +189,7 @@ fn run_study(
         scenario.name, setting.horizon
     ));
     let t0 = std::time::Instant::now();
-    let generalization = scenario
-        .training
-        .as_ref()
-        .map(|t| t.generalization_band)
-        .unwrap_or([13.0, 32.0]);
+    let generalization = scenario.generalization_band();
     let trained = train(&setting, generalization, &learn, opts.seed, &|_, _, _| {})?;
     let study = Study {
         scenario: scenario.name.clone(),
@@ -818,36 +814,26 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     // Markdown.
     let mut md = String::from("# feasible: reproduction of Xiao, Cassandras, Belta\n\n");
     let _ = writeln!(md, "Settings: {settings}.\n");
-    let _ = writeln!(
-        md,
-        "## Table I (regular obstacle, horizon 1)\n\n{}",
-        md_table(&TABLE_HEADER, &t1)
-    );
-    let _ = writeln!(
-        md,
-        "```\n{}```\n",
-        format_table(&r.regular.table, &r.regular.evaluation)
-    );
-    let _ = writeln!(
-        md,
-        "## Table I with polar features (ours: 10/d, cos phi, sin phi, v)\n\n{}",
-        md_table(&TABLE_HEADER, &t1p)
-    );
-    let _ = writeln!(
-        md,
-        "```\n{}```\n",
-        format_table(&r.regular_polar.table, &r.regular_polar.evaluation)
-    );
-    let _ = writeln!(
-        md,
-        "## Table II (irregular obstacle, horizon 60)\n\n{}",
-        md_table(&TABLE_HEADER, &t2)
-    );
-    let _ = writeln!(
-        md,
-        "```\n{}```\n",
-        format_table(&r.irregular.table, &r.irregular.evaluation)
-    );
+    for (title, rows, study) in [
+        ("Table I (regular obstacle, horizon 1)", &t1, &r.regular),
+        (
+            "Table I with polar features (ours: 10/d, cos phi, sin phi, v)",
+            &t1p,
+            &r.regular_polar,
+        ),
+        (
+            "Table II (irregular obstacle, horizon 60)",
+            &t2,
+            &r.irregular,
+        ),
+    ] {
+        let _ = writeln!(md, "## {title}\n\n{}", md_table(&TABLE_HEADER, rows));
+        let _ = writeln!(
+            md,
+            "```\n{}```\n",
+            format_table(&study.table, &study.evaluation)
+        );
+    }
     let _ = writeln!(
         md,
         "## Extra metrics\n\n- {}\n- {} (polar)\n- {}\n",

@@ -516,6 +516,14 @@ impl Scenario {
         })
     }
 
+    /// The generalization band of `[training]`, or SPEC §7's `[13, 32]` without one.
+    pub fn generalization_band(&self) -> [f64; 2] {
+        self.training
+            .as_ref()
+            .map(|t| t.generalization_band)
+            .unwrap_or([13.0, 32.0])
+    }
+
     /// The learning destination (SPEC §8).
     pub fn training_destination(&self) -> Option<[f64; 2]> {
         self.training
