@@ -70,7 +70,8 @@ pub struct LearnSettings {
     pub max_iterations: usize,
     /// Counts per iteration; the last entry repeats (default: the paper's Table I).
     pub schedule: Vec<IterationCounts>,
-    /// In-band test samples of the final model (default: 25,000).
+    /// Admissible in-band test states of the final model (default: 25,000;
+    /// drawn in batches of this size until reached, see [`evaluate`]).
     pub test_samples: usize,
     /// Generalization-band samples (default: 20,000).
     pub generalization_samples: usize,
@@ -149,9 +150,23 @@ impl LearnSettings {
         }
     }
 
-    /// The paper's Table II counts (irregular obstacle, horizon 60).
+    /// The paper's Table II rate counts (irregular obstacle, horizon 60), with
+    /// larger SVM sets from iteration 2 and a stop at the paper's test rate.
+    ///
+    /// Measured on seed 1 with the paper's train counts (5k, 1.2k, 1k): rates
+    /// 0.1074, 0.0171, 0.0030, 0.0006, then 0.0111 and 0.149 when run on, and
+    /// the iteration-4 surface tested at 71 of 130,858 (0.00054). With 20k
+    /// (what the pool holds, about 10k–15k) the loop fell monotonically to
+    /// 0.0005 and 0.0002 and tested at 41 of 133,382 (0.00031); seed 3
+    /// tested at 0.00024, seed 2 rose after its 0.0008 surface and tested at
+    /// 0.0008 (relabelling the kept negatives with the current rows, or
+    /// `C = 3`, did not stop that rise). Stopping at
+    /// SPEC's `eps = 0.001` would end at the 0.0005 surface, above the
+    /// paper's in-band test rate of 0.0004, so this table stops at `eps =
+    /// 0.0004` (set `eps = 0.001` in `[training.learning]` for SPEC's stop).
     pub fn table_two() -> Self {
         Self {
+            eps: 0.0004,
             schedule: vec![
                 IterationCounts {
                     rate_samples: 36_000,
@@ -160,13 +175,13 @@ impl LearnSettings {
                 },
                 IterationCounts {
                     rate_samples: 90_000,
-                    train: 1_200,
-                    accuracy: 800,
+                    train: 20_000,
+                    accuracy: 2_000,
                 },
                 IterationCounts {
                     rate_samples: 270_000,
-                    train: 1_000,
-                    accuracy: 200,
+                    train: 20_000,
+                    accuracy: 2_000,
                 },
             ],
             test_samples: 100_000,
@@ -636,7 +651,16 @@ pub fn train(
     })
 }
 
+/// Most batches of `test_samples` states drawn to reach the admissible target.
+pub const MAX_TEST_BATCHES: usize = 20;
+
 /// In-band rate, generalization and coverage of `setting.surfaces` (SPEC §9).
+///
+/// The in-band rate is a share of *admissible* states, and a conservative `H`
+/// discards many (coverage 0.65 admits about 15k of 25k draws), so the test
+/// set is drawn in batches of `test_samples` states until at least
+/// `test_samples` are admissible, or [`MAX_TEST_BATCHES`] batches are drawn.
+/// The first batch is the stream a single draw would use.
 pub fn evaluate(
     setting: &LabelSetting,
     generalization_band: [f64; 2],
@@ -644,8 +668,19 @@ pub fn evaluate(
     generalization_samples: usize,
     seed: u64,
 ) -> Result<Evaluation, LearnError> {
-    let test = setting.sample_many(test_samples, setting.band, seed_for(seed, 1000, 2));
-    let (_, admissible, infeasible) = label_counts(setting, &test)?;
+    let mut test = Vec::new();
+    let (mut admissible, mut infeasible) = (0, 0);
+    for batch in 0..MAX_TEST_BATCHES {
+        let states =
+            setting.sample_many(test_samples, setting.band, seed_for(seed, 1000 + batch, 2));
+        let (_, adm, inf) = label_counts(setting, &states)?;
+        admissible += adm;
+        infeasible += inf;
+        test.extend(states);
+        if admissible >= test_samples {
+            break;
+        }
+    }
     let in_band_rate = Measured::new(infeasible, admissible);
     let gen_states = setting.sample_many(
         generalization_samples,

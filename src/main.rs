@@ -144,7 +144,8 @@ struct EvaluateArgs {
     /// Model file written by `train`.
     #[arg(long)]
     constraint: String,
-    /// Samples in band and in the generalization band.
+    /// Admissible in-band test states (drawn in batches of this size until
+    /// reached, at most 20 batches) and generalization-band samples.
     #[arg(long, default_value_t = 25_000)]
     samples: usize,
     /// Seed.

@@ -204,6 +204,7 @@ pub enum SvmError {
 /// Sample `i` gets the box bound `C_i = c · positive_weight` if `y_i = +1`
 /// and `C_i = c · negative_weight` if `y_i = −1` (libsvm's class weights).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SvmParams {
     /// Regularisation constant `C > 0` (default `1.0`).
     pub c: f64,
