@@ -17,8 +17,35 @@
 //!   (SPEC §11). "Feasible": some `u` in the box meets every hard row (1e-9).
 //! - Learning for the moving type (paper §IV, SPEC §8–9) with 5 features
 //!   `z = (x - xo, y - yo, vx - vxo, vy - vyo, θ)`, horizon-`N` labels and the
-//!   feedback loop of [`crate::learn`] (replace, keep negatives, top-up).
+//!   feedback loop of [`crate::learn`] (replace, keep negatives, top-up, stop
+//!   on the 95 % Wilson bound, keep the best measured surface).
 //! - [`run_overtaking`], [`train_overtaking`], [`DrivingModel`] (JSON).
+//!
+//! # Training choices (measured; details in `scenarios/overtaking.toml`)
+//!
+//! - **Sample sizes**: 80k states per iteration (~20k admissible) and a 100k
+//!   test (~23k admissible). On the former 20k (~5k admissible) a rate of
+//!   0.002 and one of 0.0005 cannot be told apart; the Wilson bound needs ~20k
+//!   admissible states to certify 0.001.
+//! - **SVM set 10k** (class-balanced), **top-up batches on**, and half of the
+//!   infeasible slots reserved for this iteration's infeasible states
+//!   (`fresh_negative_share`): with the earlier 2k set and negatives all
+//!   shuffled together the tested rate was 0.003–0.006; without top-ups
+//!   0.006–0.008; with only fresh negatives the loop forgets earlier regions.
+//! - **Raw features**: scaling the kernel's input (`feature_scale`, folded
+//!   back exactly into raw-feature `Q`, `q`, `c` by
+//!   [`Quadratic5::from_scaled_form`]) made no measurable difference, so the
+//!   kernel stays the paper's on raw `z`.
+//!
+//! Result (seeds 1–3, ~22 s each): iteration rates 0.0014–0.0016 by iteration
+//! 5–7, tested 0.0010 / 0.0023 / 0.0012 on ~23k admissible states, coverage
+//! 0.63–0.65; the closed loop with the learned row overtakes on every seed.
+//! The target rate below 0.001 is **not** reached: what remains are states
+//! just behind and beside the other car with clearance under 1.5 m (the disk
+//! row needs more than the 0.2 rad/s turn rate) and states at the back of the
+//! band with `H` slightly positive, where keeping `H >= 0` at 10 m/s closing
+//! speed asks for a lateral motion the road edge forbids; one quadratic
+//! cannot exclude both.
 
 use std::path::Path;
 
@@ -30,7 +57,7 @@ use thiserror::Error;
 
 use crate::barrier::{Row, speed_rows, wrap_angle};
 use crate::controller::RobotLimits;
-use crate::learn::{Evaluation, IterationCounts, IterationRow, Measured};
+use crate::learn::{Evaluation, IterationCounts, IterationRow, Measured, wilson_upper};
 use crate::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
 use crate::qp::{QpError, QpProblem, QpSolver, QpStatus};
 use crate::svm::{QuadraticForm, SvmError, SvmParams, fit};
@@ -387,8 +414,27 @@ pub struct DrivingTraining {
     pub k2: f64,
     /// Weight of the infeasible class.
     pub negative_weight: f64,
+    /// Per-feature divisors `s`: the SVM (and its kernel) sees `z_i / s_i`;
+    /// the saved `Q`, `q`, `c` are converted back to the raw features
+    /// (default: all 1, the raw features).
+    #[serde(default = "unit_scale")]
+    pub feature_scale: [f64; FEATURES],
+    /// One-sided confidence with which the measured rate must be below `eps`
+    /// to stop (Wilson bound; 0 stops on the point estimate; default 0).
+    #[serde(default)]
+    pub confidence: f64,
+    /// Share of the infeasible class of the SVM and held-out sets reserved
+    /// for this iteration's infeasible states (those the current surface
+    /// admits); the rest is drawn from the earlier ones (default: 0, all
+    /// infeasible states shuffled together).
+    #[serde(default)]
+    pub fresh_negative_share: f64,
     /// Per-iteration counts (the last repeats).
     pub schedule: Vec<IterationCounts>,
+}
+
+fn unit_scale() -> [f64; FEATURES] {
+    [1.0; FEATURES]
 }
 
 impl DrivingTraining {
@@ -668,6 +714,23 @@ impl DrivingScenario {
                 ));
             }
         }
+        for (i, &v) in t.feature_scale.iter().enumerate() {
+            positive(&format!("training.feature_scale[{i}]"), v)?;
+        }
+        if !(t.fresh_negative_share.is_finite() && (0.0..=1.0).contains(&t.fresh_negative_share)) {
+            return Err(bad(
+                "training.fresh_negative_share",
+                t.fresh_negative_share.to_string(),
+                "in [0, 1]",
+            ));
+        }
+        if !(t.confidence.is_finite() && (0.0..1.0).contains(&t.confidence)) {
+            return Err(bad(
+                "training.confidence",
+                t.confidence.to_string(),
+                "in [0, 1)",
+            ));
+        }
         t.svm().validate().map_err(|e| {
             bad(
                 "training.svm_c/k1/k2/negative_weight",
@@ -741,6 +804,23 @@ impl Quadratic5 {
             out.q_vec[i] = q.q_vec[i];
             for j in 0..FEATURES {
                 out.q_mat[i][j] = q.q_mat[i][j];
+            }
+        }
+        Ok(out)
+    }
+
+    /// From an SVM quadratic form fitted on the scaled features `z_i / s_i`:
+    /// `H(z) = (z/s)ᵀ Qs (z/s) + qsᵀ (z/s) + c`, i.e. `Q_ij = Qs_ij / (s_i s_j)`,
+    /// `q_i = qs_i / s_i`, the same `c` (exact up to rounding).
+    pub fn from_scaled_form(
+        q: &QuadraticForm,
+        scale: &[f64; FEATURES],
+    ) -> Result<Self, DrivingError> {
+        let mut out = Self::from_form(q)?;
+        for i in 0..FEATURES {
+            out.q_vec[i] /= scale[i];
+            for j in 0..FEATURES {
+                out.q_mat[i][j] /= scale[i] * scale[j];
             }
         }
         Ok(out)
@@ -1366,6 +1446,45 @@ pub fn situation_features(sc: &DrivingScenario, z: &Situation) -> [f64; FEATURES
     features(&s, &ObstacleState::of(&m, 0.0))
 }
 
+/// Orders the infeasible class so that the first `train_n` entries (the SVM
+/// set) and the next `total - train_n` (the held-out set) each take up to
+/// `share` of their slots from `fresh` (this iteration's negatives, which the
+/// current surface admits), in proportion, and fill the rest from `old`.
+fn fresh_first<T>(fresh: Vec<T>, old: Vec<T>, train_n: usize, total: usize, share: f64) -> Vec<T> {
+    let n_fresh = fresh
+        .len()
+        .min((share.clamp(0.0, 1.0) * total as f64).round() as usize);
+    let fresh_train = if total == 0 {
+        0
+    } else {
+        ((n_fresh * train_n) as f64 / total as f64).round() as usize
+    }
+    .min(train_n);
+    let fresh_held = n_fresh - fresh_train.min(n_fresh);
+    let mut f = fresh.into_iter();
+    let mut o = old.into_iter();
+    let mut out: Vec<T> = f.by_ref().take(fresh_train).collect();
+    while out.len() < train_n {
+        match o.next().or_else(|| f.next()) {
+            Some(v) => out.push(v),
+            None => break,
+        }
+    }
+    out.extend(f.by_ref().take(fresh_held));
+    out.extend(o);
+    out.extend(f);
+    out
+}
+
+/// Features of a situation divided by `training.feature_scale` (what the SVM sees).
+pub fn scaled_features(sc: &DrivingScenario, z: &Situation) -> [f64; FEATURES] {
+    let mut f = situation_features(sc, z);
+    for (fi, si) in f.iter_mut().zip(&sc.training.feature_scale) {
+        *fi /= si;
+    }
+    f
+}
+
 /// Labels one situation at horizon `N` with the learned row `h` (if any).
 pub fn label_situation(
     sc: &DrivingScenario,
@@ -1461,6 +1580,9 @@ pub struct DrivingModel {
     pub horizon: usize,
     /// Kernel `(k1, k2)`.
     pub kernel: [f64; 2],
+    /// Divisors of the features the kernel saw (`z_i / s_i`); `surface` is in the raw features.
+    #[serde(default = "unit_scale")]
+    pub feature_scale: [f64; FEATURES],
     /// Training seed.
     pub seed: u64,
     /// The hypersurface `H(z) = z^T Q z + q^T z + c`.
@@ -1563,6 +1685,10 @@ pub fn train_overtaking(
         let labels = label_all(sc, &zs, h.as_ref())?;
         let (adm, inf) = counts(&labels);
         let rate = measured(inf, adm).value;
+        progress(&format!(
+            "iteration {}: rate {rate:.5} ({inf} of {adm})",
+            k + 1
+        ));
         if let Some(hk) = &h
             && best.as_ref().is_none_or(|(r, _)| rate < *r)
         {
@@ -1584,7 +1710,9 @@ pub fn train_overtaking(
             .zip(&labels)
             .map(|(z, l)| (*z, l.as_i8()))
             .collect();
-        if rate < t.eps || inf < 2 {
+        // The last iteration only measures: a surface fitted there would go untested.
+        let converged = wilson_upper(inf, adm, t.confidence) < t.eps;
+        if converged || inf < 2 || k + 1 == t.max_iterations {
             table.push(row);
             break;
         }
@@ -1608,44 +1736,56 @@ pub fn train_overtaking(
         }
         let mut new_negatives: Vec<Situation> =
             pool.iter().filter(|p| p.1 == -1).map(|p| p.0).collect();
-        if t.keep_negatives {
-            pool.extend(negatives.iter().map(|z| (*z, -1)));
-        }
-        negatives.append(&mut new_negatives);
         // Class-balanced split after a seeded shuffle, so that the infeasible
         // states of earlier iterations are represented (in sample order they
         // would come last and never be drawn), which keeps the new surface
         // from re-admitting regions the earlier rows had excluded.
         let mut rng = ChaCha8Rng::seed_from_u64(seed_for(seed, k, 99));
-        let mut pos: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == 1).collect();
-        let mut neg: Vec<&(Situation, i8)> = pool.iter().filter(|s| s.1 == -1).collect();
+        let mut pos: Vec<Situation> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
         shuffle(&mut pos, &mut rng);
-        shuffle(&mut neg, &mut rng);
-        let per_class = needed.min(pos.len()).min(neg.len());
+        let mut fresh = new_negatives.clone();
+        shuffle(&mut fresh, &mut rng);
+        let mut old = if t.keep_negatives {
+            negatives.clone()
+        } else {
+            Vec::new()
+        };
+        shuffle(&mut old, &mut rng);
+        negatives.append(&mut new_negatives);
+        let per_class = needed.min(pos.len()).min(fresh.len() + old.len());
         let train_per =
             ((per_class as f64) * c.train as f64 / (c.train + c.accuracy) as f64).round() as usize;
         let train_per = train_per.clamp(1.min(per_class), per_class);
+        let neg = if t.fresh_negative_share > 0.0 {
+            fresh_first(fresh, old, train_per, per_class, t.fresh_negative_share)
+        } else {
+            let mut all = fresh;
+            all.append(&mut old);
+            shuffle(&mut all, &mut rng);
+            all
+        };
         let mut x = Vec::new();
         let mut y = Vec::new();
         let mut held = Vec::new();
-        for class in [&pos, &neg] {
+        for (class, label) in [(&pos, 1i8), (&neg, -1i8)] {
             for s in &class[..train_per] {
-                x.extend_from_slice(&situation_features(sc, &s.0));
-                y.push(f64::from(s.1));
+                x.extend_from_slice(&scaled_features(sc, s));
+                y.push(f64::from(label));
             }
-            held.extend(class[train_per..per_class].iter().map(|s| **s));
+            held.extend(class[train_per..per_class].iter().map(|s| (*s, label)));
         }
         let model = fit(&x, FEATURES, &y, &svm)?;
+        let hk = Quadratic5::from_scaled_form(model.quadratic(), &t.feature_scale)?;
         let correct = held
             .iter()
-            .filter(|(z, l)| (model.decision(&situation_features(sc, z)) >= 0.0) == (*l == 1))
+            .filter(|(z, l)| (hk.value_gradient(&situation_features(sc, z)).0 >= 0.0) == (*l == 1))
             .count();
         row.accuracy = Some(measured(correct, held.len()).value);
         row.train = y.len();
         row.accuracy_samples = held.len();
         row.support_vectors = model.support_vectors.len();
         table.push(row);
-        h = Some(Quadratic5::from_form(model.quadratic())?);
+        h = Some(hk);
     }
     // A surface fitted in the last iteration has no measured rate; keep the best measured one.
     let surface = best
@@ -1666,6 +1806,7 @@ pub fn train_overtaking(
             .to_vec(),
         horizon: t.horizon,
         kernel: [t.k1, t.k2],
+        feature_scale: t.feature_scale,
         seed,
         surface,
         table,
@@ -1852,6 +1993,67 @@ mod tests {
         );
     }
 
+    /// The raw-feature surface of an SVM fitted on scaled features equals the SVM's decision on
+    /// the scaled features.
+    #[test]
+    fn scaled_form_folds_back_into_raw_features() {
+        let scale = [10.0, 1.0, 10.0, 2.0, 0.1];
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let raw: Vec<[f64; FEATURES]> = (0..200)
+            .map(|_| {
+                [
+                    rng.random_range(-60.0..15.0),
+                    rng.random_range(-1.0..5.0),
+                    rng.random_range(0.0..20.0),
+                    rng.random_range(-5.0..5.0),
+                    rng.random_range(-0.2..0.2),
+                ]
+            })
+            .collect();
+        let scaled: Vec<f64> = raw
+            .iter()
+            .flat_map(|z| (0..FEATURES).map(move |i| z[i] / scale[i]))
+            .collect();
+        let y: Vec<f64> = raw
+            .iter()
+            .map(|z| {
+                if z[0] + 3.0 * z[1] - z[2] < -20.0 {
+                    -1.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let model = fit(&scaled, FEATURES, &y, &SvmParams::default()).unwrap();
+        let h = Quadratic5::from_scaled_form(model.quadratic(), &scale).unwrap();
+        for (z, zs) in raw.iter().zip(scaled.chunks_exact(FEATURES)) {
+            let want = model.decision(zs);
+            let got = h.value_gradient(z).0;
+            assert!(
+                (got - want).abs() < 1e-9 * (1.0 + want.abs()),
+                "{got} vs {want}"
+            );
+        }
+    }
+
+    /// `fresh_first` gives each of the SVM and held-out parts its share of fresh negatives.
+    #[test]
+    fn fresh_negatives_take_their_share() {
+        let fresh: Vec<u32> = (0..100).collect();
+        let old: Vec<u32> = (1000..3000).collect();
+        let order = fresh_first(fresh.clone(), old.clone(), 800, 1000, 0.5);
+        assert_eq!(order.len(), 2100);
+        let is_fresh = |v: &u32| *v < 1000;
+        // 100 fresh, all kept; 80 to the SVM part, 20 to the held-out part.
+        assert_eq!(order[..800].iter().filter(|v| is_fresh(v)).count(), 80);
+        assert_eq!(order[800..1000].iter().filter(|v| is_fresh(v)).count(), 20);
+        // Many fresh: capped at half of each part.
+        let fresh: Vec<u32> = (0..900).collect();
+        let order = fresh_first(fresh, old, 800, 1000, 0.5);
+        assert_eq!(order[..800].iter().filter(|v| is_fresh(v)).count(), 400);
+        assert_eq!(order[800..1000].iter().filter(|v| is_fresh(v)).count(), 100);
+    }
+
     #[test]
     fn scenario_loads_and_validates() {
         let sc = DrivingScenario::load("overtaking").unwrap();
@@ -1860,6 +2062,18 @@ mod tests {
         bad.road.lane_width = -4.0;
         let err = bad.validate().unwrap_err().to_string();
         assert!(err.contains("road.lane_width"), "{err}");
+        let mut bad = sc.clone();
+        bad.training.feature_scale[4] = 0.0;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("training.feature_scale[4]"), "{err}");
+        let mut bad = sc.clone();
+        bad.training.fresh_negative_share = 1.5;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("training.fresh_negative_share"), "{err}");
+        let mut bad = sc.clone();
+        bad.training.confidence = 1.0;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("training.confidence"), "{err}");
         let text = OVERTAKING_TOML.replace("t_f = 12.0", "t_f = 12.0\nbogus = 1");
         assert!(DrivingScenario::from_toml(&text, "x").is_err());
     }
