@@ -9,6 +9,13 @@
 //!   `dH/dz . z' + pH H(z) >= 0` (paper eq. "feaset", SPEC §8),
 //! - the two relaxed CLFs (SPEC §4), which the deltas can always meet.
 //!
+//! One option changes the heading CLF only: the detour tie-break
+//! ([`ControllerSettings::detour_clearance`], [`detour_heading`]), off by default
+//! and used in the closed loop of `robot-irregular` only, aims the heading CLF at
+//! the edge of the obstacles' angular shadow when a close disk hides the
+//! destination, which removes the CLF–CBF standstill on a disk's near side that
+//! no barrier row (disk or learned) can remove.
+//!
 //! "Feasible" is decided by the QP solver with tolerance 1e-9 (SPEC §5); an
 //! infeasible QP is an outcome ([`QpOutcome::Infeasible`]), not an error.
 //! Buffers are allocated once per controller and reused on every step.
@@ -123,6 +130,12 @@ pub enum FeatureMap {
     /// with `d` itself, `H >= 0` held on 0.988 of the generalization band, with
     /// `k/d` on 1.000 (robot-regular, training seeds 1–4).
     Polar,
+    /// `z = (x - xo, y - yo, wrap(φ), v)`: the paper's position features with the
+    /// heading `φ = θ - β` relative to the bearing `β` of the reference point in
+    /// place of the raw `θ`, so that "heading at the obstacle" is one region of
+    /// `z` whatever the side (a quadratic in raw `θ` cannot express it), while
+    /// `dx, dy` keep the orientation a non-circular type needs.
+    Bearing,
 }
 
 impl FeatureMap {
@@ -131,6 +144,7 @@ impl FeatureMap {
         match self {
             Self::Relative => ["dx", "dy", "theta", "v"],
             Self::Polar => ["k_over_d", "cos_phi", "sin_phi", "v"],
+            Self::Bearing => ["dx", "dy", "phi", "v"],
         }
     }
 
@@ -170,12 +184,25 @@ impl FeatureMap {
                     ],
                 )
             }
+            Self::Bearing => {
+                let d2 = dx * dx + dy * dy;
+                let phi = wrap_angle(s[2] - (-dy).atan2(-dx));
+                (
+                    [dx, dy, phi, s[3]],
+                    [
+                        [1.0, 0.0, 0.0, 0.0],
+                        [0.0, 1.0, 0.0, 0.0],
+                        [dy / d2, -dx / d2, 1.0, 0.0],
+                        [0.0, 0.0, 0.0, 1.0],
+                    ],
+                )
+            }
         }
     }
 
     /// The map whose [`Self::names`] are `names`.
     pub fn from_names(names: &[String]) -> Option<Self> {
-        [Self::Relative, Self::Polar]
+        [Self::Relative, Self::Polar, Self::Bearing]
             .into_iter()
             .find(|m| m.names().iter().zip(names).all(|(a, b)| a == b) && names.len() == 4)
     }
@@ -221,6 +248,122 @@ pub fn learned_row(
     (row, value)
 }
 
+/// Heading target of the detour tie-break (closed loop only, off by default):
+/// the edge of the obstacles' angular shadow nearest the current heading, when
+/// a disk closer than `clearance` hides the destination; `None` otherwise.
+///
+/// The heading CLF of SPEC §4 pulls toward `γ = atan2(yd - y, xd - x)`. When
+/// the destination lies behind a disk, a CBF–CLF–QP equilibrium appears on the
+/// disk's near side: the disk row (or a learned row) forbids moving along `γ`,
+/// the robot slows to `v = 0`, and at `v = 0` nothing in the QP rewards the turn
+/// to a tangent, so it stays (a well-known deadlock of CBF–CLF–QPs; no barrier
+/// row can remove it, since barriers only forbid). The tie-break changes only
+/// the target of the heading CLF, never a hard row, so safety and feasibility
+/// are untouched:
+/// - every disk is seen from `p` as the angular interval `β ± α` about its
+///   bearing `β`, `α = asin(min(1, r/d))` (`π/2` on or inside the safe circle);
+/// - the tie-break is active when the segment from `p` to the destination
+///   meets a disk whose clearance `d - r` is below `clearance`;
+/// - the intervals of that disk and of every disk overlapping it in angle (and
+///   nearer than the destination) are merged, so a cluster of overlapping disks
+///   is passed as one shadow, not as a gap between them;
+/// - the target is the edge of the merged shadow nearest the current heading
+///   (so the robot keeps the side it is already turning to, and keeps it along
+///   the way: the nearest edge stays nearest as the robot follows it).
+///
+/// Returns `None` when nothing blocks the destination or the shadow closes all
+/// around (no edge to follow). General: it uses only the active disks, the
+/// destination and the state, no map-specific data.
+///
+/// ```
+/// use feasible::controller::{ActiveDisk, detour_heading};
+/// // A disk between the robot and the destination, the robot heading slightly left:
+/// let disk = ActiveDisk { center: [10.0, 0.0], radius: 7.0 };
+/// let t = detour_heading(&[0.0, 0.0, 0.1, 1.0], [20.0, 0.0], &[disk], 5.0).unwrap();
+/// assert!((t - (0.7f64).asin()).abs() < 1e-12);
+/// // Farther than the activation clearance, or not in the way: no detour.
+/// assert_eq!(detour_heading(&[-10.0, 0.0, 0.0, 1.0], [20.0, 0.0], &[disk], 5.0), None);
+/// assert_eq!(detour_heading(&[0.0, 0.0, 0.0, 1.0], [0.0, 20.0], &[disk], 5.0), None);
+/// ```
+pub fn detour_heading(
+    s: &RobotState,
+    dest: [f64; 2],
+    disks: &[ActiveDisk],
+    clearance: f64,
+) -> Option<f64> {
+    let (x, y, theta) = (s[0], s[1], s[2]);
+    let gx = dest[0] - x;
+    let gy = dest[1] - y;
+    let goal_dist = gx.hypot(gy);
+    if !(goal_dist.is_finite() && goal_dist > 0.0 && theta.is_finite()) {
+        return None;
+    }
+    let gamma = gy.atan2(gx);
+    // Interval [lo, hi] of each relevant disk, in angle relative to γ, and whether
+    // the segment p -> dest meets the disk.
+    let mut intervals: Vec<(f64, f64, bool)> = Vec::with_capacity(disks.len());
+    let mut trigger = false;
+    for disk in disks {
+        let dx = disk.center[0] - x;
+        let dy = disk.center[1] - y;
+        let d = dx.hypot(dy);
+        if !(d.is_finite() && d > 0.0) || d - disk.radius >= goal_dist {
+            continue;
+        }
+        let alpha = (disk.radius / d).min(1.0).asin();
+        let offset = wrap_angle(dy.atan2(dx) - gamma);
+        // Closest point of the segment to the centre: projection clamped to [0, goal_dist].
+        let along = (dx * gx + dy * gy) / goal_dist;
+        let t = along.clamp(0.0, goal_dist);
+        let cx = t * gx / goal_dist - dx;
+        let cy = t * gy / goal_dist - dy;
+        let blocks = cx.hypot(cy) < disk.radius;
+        if blocks && d - disk.radius < clearance {
+            trigger = true;
+        }
+        intervals.push((offset - alpha, offset + alpha, blocks));
+    }
+    if !trigger {
+        return None;
+    }
+    // The shadow containing γ (relative angle 0): start from the blocking disks,
+    // grow by every overlapping interval until nothing changes.
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    let mut used = vec![false; intervals.len()];
+    for (k, iv) in intervals.iter().enumerate() {
+        if iv.2 {
+            lo = lo.min(iv.0);
+            hi = hi.max(iv.1);
+            used[k] = true;
+        }
+    }
+    loop {
+        let mut grew = false;
+        for (k, iv) in intervals.iter().enumerate() {
+            if !used[k] && iv.0 <= hi && iv.1 >= lo {
+                lo = lo.min(iv.0);
+                hi = hi.max(iv.1);
+                used[k] = true;
+                grew = true;
+            }
+        }
+        if !grew {
+            break;
+        }
+    }
+    if hi - lo >= 2.0 * std::f64::consts::PI {
+        return None;
+    }
+    let left = gamma + hi;
+    let right = gamma + lo;
+    let target = if wrap_angle(theta - left).abs() <= wrap_angle(theta - right).abs() {
+        left
+    } else {
+        right
+    };
+    Some(wrap_angle(target))
+}
+
 /// Everything the controller needs besides the state.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ControllerSettings {
@@ -242,6 +385,10 @@ pub struct ControllerSettings {
     /// Gain `k` of a minimum-braking-distance CBF added beside every disk HOCBF
     /// (default: `None`, no such row); see [`crate::barrier::braking_row`].
     pub braking_cbf_gain: Option<f64>,
+    /// Activation clearance `w` (m) of the detour tie-break of the heading CLF
+    /// (default: `None`, the SPEC §4 heading `atan2(yd - y, xd - x)` always);
+    /// see [`detour_heading`].
+    pub detour_clearance: Option<f64>,
 }
 
 impl Default for ControllerSettings {
@@ -253,6 +400,7 @@ impl Default for ControllerSettings {
             soften_outside: true,
             soft_weight: 1e4,
             braking_cbf_gain: None,
+            detour_clearance: None,
         }
     }
 }
@@ -328,6 +476,9 @@ pub struct RobotController {
     soft: Vec<bool>,
     diagonal: Vec<f64>,
     linear: Vec<f64>,
+    /// Heading target of the detour tie-break at the state of the last
+    /// [`Self::solve`] (`None`: toward the destination).
+    heading_target: Option<f64>,
 }
 
 impl RobotController {
@@ -344,6 +495,7 @@ impl RobotController {
             soft: Vec::with_capacity(rows),
             diagonal: Vec::with_capacity(rows + 4),
             linear: Vec::with_capacity(rows + 4),
+            heading_target: None,
         }
     }
 
@@ -374,6 +526,7 @@ impl RobotController {
         let lim = self.settings.limits;
         self.hard.clear();
         self.soft.clear();
+        self.heading_target = None;
         self.hard
             .extend_from_slice(&speed_rows(s[3], lim.v_min, lim.v_max, g.pv));
         for d in disks {
@@ -409,7 +562,17 @@ impl RobotController {
         learned: &[ActiveLearned<'_>],
     ) -> Result<QpOutcome, ControlError> {
         self.build_hard_rows(s, disks, learned)?;
+        self.heading_target = self
+            .settings
+            .detour_clearance
+            .and_then(|w| detour_heading(s, dest, disks, w));
         self.solve_built(s, dest)
+    }
+
+    /// The heading target the detour tie-break chose at the last [`Self::solve`]
+    /// (`None`: the CLF steered toward the destination).
+    pub fn detour_target(&self) -> Option<f64> {
+        self.heading_target
     }
 
     /// Solves with the rows already in the buffer (see [`Self::build_hard_rows`]).
@@ -483,7 +646,10 @@ impl RobotController {
             );
         }
         let clf = ClfRows::toward(s, dest, lim.v_max, g.slow_radius, g.clf_eps);
-        let e = clf.heading_error;
+        let e = match self.heading_target {
+            Some(target) => wrap_angle(s[2] - target),
+            None => clf.heading_error,
+        };
         let ev = clf.speed_error;
         // 2 e u1 + eps e² <= delta1  <=>  -2 e u1 + delta1 >= eps e².
         push(
@@ -551,7 +717,7 @@ mod tests {
         ) {
             prop_assume!(x.hypot(y) > 1.0);
             let h = random_quadratic(&seed);
-            for map in [FeatureMap::Relative, FeatureMap::Polar] {
+            for map in [FeatureMap::Relative, FeatureMap::Polar, FeatureMap::Bearing] {
                 let s = [x, y, th, v];
                 let (row, value) = learned_row(&h, map, &s, [0.0, 0.0], 1.0);
                 let eps = 1e-5;
@@ -585,11 +751,84 @@ mod tests {
 
     #[test]
     fn names_round_trip() {
-        for m in [FeatureMap::Relative, FeatureMap::Polar] {
+        for m in [FeatureMap::Relative, FeatureMap::Polar, FeatureMap::Bearing] {
             let names: Vec<String> = m.names().iter().map(|s| s.to_string()).collect();
             assert_eq!(FeatureMap::from_names(&names), Some(m));
         }
         assert_eq!(FeatureMap::from_names(&["a".into()]), None);
+    }
+
+    /// The detour target is the edge of the merged shadow of overlapping disks
+    /// nearest the heading: a pair seen from the side is passed as one obstacle.
+    #[test]
+    fn detour_merges_overlapping_disks() {
+        // The irregular pair, the robot south-west of it heading east-north-east,
+        // the destination beyond the junction (robot-irregular case 1, t = 15 s).
+        let pair = [
+            ActiveDisk {
+                center: [22.0, 28.0],
+                radius: 7.0,
+            },
+            ActiveDisk {
+                center: [31.0, 19.0],
+                radius: 7.0,
+            },
+        ];
+        let s = [20.8, 16.5, 0.4, 1.0];
+        let t = detour_heading(&s, [40.0, 40.0], &pair, 5.0).unwrap();
+        // The right edge of the lower disk's interval, not its left edge (which
+        // points into the junction between the two disks).
+        let (dx, dy): (f64, f64) = (31.0 - 20.8, 19.0 - 16.5);
+        let right = dy.atan2(dx) - (7.0 / dx.hypot(dy)).asin();
+        assert!((t - right).abs() < 1e-12, "{t} vs {right}");
+        // Heading the other way, the far edge of the upper disk.
+        let t = detour_heading(&[20.8, 16.5, 2.0, 1.0], [40.0, 40.0], &pair, 5.0).unwrap();
+        let (dx, dy): (f64, f64) = (22.0 - 20.8, 28.0 - 16.5);
+        let left = dy.atan2(dx) + (7.0 / dx.hypot(dy)).asin();
+        assert!((t - left).abs() < 1e-12, "{t} vs {left}");
+        // Disks all around: no edge, no detour.
+        let ring: Vec<ActiveDisk> = (0..8)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                ActiveDisk {
+                    center: [8.0 * a.cos(), 8.0 * a.sin()],
+                    radius: 7.0,
+                }
+            })
+            .collect();
+        assert_eq!(
+            detour_heading(&[0.0, 0.0, 0.0, 1.0], [30.0, 1.0], &ring, 5.0),
+            None
+        );
+    }
+
+    /// With the tie-break on, only the heading CLF's target changes.
+    #[test]
+    fn detour_changes_only_the_heading_target() {
+        let disk = [ActiveDisk {
+            center: [10.0, 0.5],
+            radius: 7.0,
+        }];
+        let s = [1.0, 0.0, 0.0, 0.5];
+        let mut off = RobotController::new(ControllerSettings::default(), 2);
+        let mut on = RobotController::new(
+            ControllerSettings {
+                detour_clearance: Some(5.0),
+                ..ControllerSettings::default()
+            },
+            2,
+        );
+        let a = off.solve(&s, [20.0, 0.0], &disk, &[]).unwrap();
+        let b = on.solve(&s, [20.0, 0.0], &disk, &[]).unwrap();
+        assert_eq!(off.detour_target(), None);
+        let target = on.detour_target().unwrap();
+        assert!(target < 0.0, "{target}");
+        assert_eq!(off.hard_rows(), on.hard_rows());
+        let (QpOutcome::Feasible { u: ua, .. }, QpOutcome::Feasible { u: ub, .. }) = (a, b) else {
+            panic!("both feasible");
+        };
+        // Toward the goal the CLF holds the heading (e = 0); the detour turns right.
+        assert!(ub[0] < ua[0], "{ua:?} {ub:?}");
     }
 
     /// Outside `H >= 0` a learned row that no control can meet is relaxed, not infeasible.

@@ -121,8 +121,9 @@ struct TrainArgs {
     /// Also write the training scatter of every iteration (paper Fig. 5) into this folder.
     #[arg(long)]
     figures: Option<PathBuf>,
-    /// Features of the hypersurface: `relative` (the paper's dx,dy,theta,v) or `polar`
-    /// (10/d, cos phi, sin phi, v: rotation-invariant, for single-disk types). Default: the scenario's.
+    /// Features of the hypersurface: `relative` (the paper's dx,dy,theta,v), `polar`
+    /// (10/d, cos phi, sin phi, v: rotation-invariant, for single-disk types) or `bearing`
+    /// (dx, dy, phi, v: heading relative to the bearing of the reference). Default: the scenario's.
     #[arg(long, value_parser = parse_features)]
     features: Option<FeatureMap>,
 }
@@ -131,8 +132,9 @@ fn parse_features(s: &str) -> Result<FeatureMap, String> {
     match s {
         "relative" => Ok(FeatureMap::Relative),
         "polar" => Ok(FeatureMap::Polar),
+        "bearing" => Ok(FeatureMap::Bearing),
         other => Err(format!(
-            "unknown features `{other}`: expected `relative` or `polar`"
+            "unknown features `{other}`: expected `relative`, `polar` or `bearing`"
         )),
     }
 }
@@ -165,6 +167,11 @@ struct SimulateArgs {
     /// Drop the control box (paper Fig. 4b).
     #[arg(long)]
     relax_bounds: bool,
+    /// Activation clearance (m) of the detour tie-break of the heading CLF
+    /// (closed loop only; 0 turns it off). Default: the scenario's
+    /// `[closed_loop] detour_clearance` (off when absent).
+    #[arg(long)]
+    detour_clearance: Option<f64>,
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -233,9 +240,13 @@ fn is_driving(name_or_path: &str) -> bool {
 }
 
 fn run_simulate_driving(args: &SimulateArgs) -> Result<()> {
-    if args.all_destinations || args.destination.is_some() || args.relax_bounds {
+    if args.all_destinations
+        || args.destination.is_some()
+        || args.relax_bounds
+        || args.detour_clearance.is_some()
+    {
         bail!(
-            "--destination, --all-destinations and --relax-bounds apply to robot scenarios, not to `{}`",
+            "--destination, --all-destinations, --relax-bounds and --detour-clearance apply to robot scenarios, not to `{}`",
             args.scenario
         );
     }
@@ -253,7 +264,11 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
     if is_driving(&args.scenario) {
         return run_simulate_driving(&args);
     }
-    let scenario = Scenario::load(&args.scenario)?;
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(w) = args.detour_clearance {
+        scenario.closed_loop.detour_clearance = (w != 0.0).then_some(w);
+        scenario.validate()?;
+    }
     let constraints = load_constraints(&scenario, &args.constraint)?;
     let controller_name = if constraints.is_empty() {
         "plain CBF-CLF-QP"
@@ -524,6 +539,8 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
         ("robot-regular", "learned (polar)"),
         ("robot-irregular", "plain"),
         ("robot-irregular", "learned"),
+        ("robot-irregular", "plain, no detour"),
+        ("robot-irregular", "learned, no detour"),
     ] {
         let sel: Vec<_> = r
             .outcomes

@@ -153,10 +153,11 @@ impl ModelFile {
             return Err(bad(
                 "features",
                 format!(
-                    "{:?}, expected {:?} or {:?}",
+                    "{:?}, expected {:?}, {:?} or {:?}",
                     self.features,
                     FeatureMap::Relative.names(),
-                    FeatureMap::Polar.names()
+                    FeatureMap::Polar.names(),
+                    FeatureMap::Bearing.names()
                 ),
             ));
         }

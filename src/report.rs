@@ -21,7 +21,7 @@ use crate::learn::{
 };
 use crate::model::{ModelError, model_file, training_setup};
 use crate::plot::PlotError;
-use crate::scenario::{Scenario, ScenarioError};
+use crate::scenario::{ClosedLoopSettings, Scenario, ScenarioError};
 use crate::sim::{RunSpec, SimError, Trajectory, TypeConstraint, simulate, trajectory_csv};
 
 /// Errors of `reproduce`.
@@ -448,6 +448,19 @@ pub fn reproduce(
         opts,
         &mut outcomes,
     )?;
+    // The same runs with SPEC §4's heading CLF (the shipped scenario's detour
+    // tie-break off), so the tie-break's share in the outcome stays visible.
+    let mut irregular_spec = irregular.clone();
+    irregular_spec.closed_loop = ClosedLoopSettings::default();
+    closed_loop(
+        &irregular_spec,
+        &[
+            ("plain, no detour", &[]),
+            ("learned, no detour", &irr_constraint),
+        ],
+        opts,
+        &mut outcomes,
+    )?;
     let mut fig7 = Vec::new();
     for ((name, p), (_, l)) in first[0].iter().zip(&first[1]) {
         fig7.push((format!("case {name} plain"), p.clone()));
@@ -798,7 +811,7 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         "full (the paper's sample counts)"
     };
     let settings = format!(
-        "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults)",
+        "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults, plus the detour tie-break of robot-irregular's `[closed_loop]`; the `no detour` rows run without it)",
         r.seed,
         r.outcomes
             .iter()

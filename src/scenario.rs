@@ -170,6 +170,16 @@ pub struct TrainingSpec {
     pub learning: Option<crate::learn::LearnSettings>,
 }
 
+/// Controller settings used in the closed loop (`simulate`) but never while
+/// labelling, so that labels stay exactly SPEC §8's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClosedLoopSettings {
+    /// Activation clearance (m) of the detour tie-break of the heading CLF
+    /// (default: absent, off); see [`crate::controller::detour_heading`].
+    pub detour_clearance: Option<f64>,
+}
+
 /// A scenario file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -206,6 +216,9 @@ pub struct Scenario {
     pub cases: Vec<Case>,
     /// Learning setting.
     pub training: Option<TrainingSpec>,
+    /// Settings of the closed loop only (`simulate`), not of labelling.
+    #[serde(default)]
+    pub closed_loop: ClosedLoopSettings,
     /// Where it was loaded from (not part of the file).
     #[serde(skip)]
     pub source_name: String,
@@ -298,6 +311,9 @@ impl Scenario {
             return Err(self.invalid("name", "\"\"", "a non-empty name"));
         }
         positive("dt", self.dt)?;
+        if let Some(w) = self.closed_loop.detour_clearance {
+            non_negative("closed_loop.detour_clearance", w)?;
+        }
         positive("t_f", self.t_f)?;
         if self.t_f < self.dt {
             return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
@@ -478,6 +494,15 @@ impl Scenario {
             }
         }
         Ok(())
+    }
+
+    /// Controller settings of the closed loop: [`Self::controller_settings`] plus
+    /// [`ClosedLoopSettings`].
+    pub fn closed_loop_settings(&self, relax_bounds: bool) -> ControllerSettings {
+        ControllerSettings {
+            detour_clearance: self.closed_loop.detour_clearance,
+            ..self.controller_settings(relax_bounds)
+        }
     }
 
     /// Index of the type called `name`.

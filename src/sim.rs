@@ -121,7 +121,7 @@ pub fn simulate(
     constraints: &[TypeConstraint],
     spec: &RunSpec,
 ) -> Result<Trajectory, SimError> {
-    let settings = scenario.controller_settings(spec.relax_bounds);
+    let settings = scenario.closed_loop_settings(spec.relax_bounds);
     simulate_with_settings(scenario, constraints, spec, settings)
 }
 

@@ -67,3 +67,42 @@ fn same_seed_same_bytes() {
     let b = trajectory_csv(&simulate(&s, &[], &spec(&s, true)).unwrap());
     assert_eq!(a, b);
 }
+
+/// A disk straight between start and destination, sensed from the first step
+/// and approached from standstill: the plain CBF–CLF–QP stops in front of it
+/// (the heading CLF pulls into the disk, the disk row forbids moving there; 27 m
+/// short), and the detour tie-break of the heading CLF takes it around, with
+/// every QP feasible and the safe circle kept.
+#[test]
+fn detour_tie_break_resolves_the_head_on_deadlock() {
+    let mut s = Scenario::load("robot-regular").unwrap();
+    s.obstacles.truncate(1);
+    s.obstacles[0].at = [20.0, 0.0];
+    s.start = [8.0, 0.0, 0.0, 0.0];
+    s.destination = [40.0, 0.0];
+    let run = |s: &Scenario| simulate(s, &[], &spec(s, false)).unwrap();
+    let plain = run(&s);
+    assert!(
+        plain.infeasible_at.is_none()
+            && plain.arrival_time.is_none()
+            && plain.final_distance > 20.0,
+        "{}",
+        plain.summary()
+    );
+    s.closed_loop.detour_clearance = Some(5.0);
+    s.validate().unwrap();
+    let detour = run(&s);
+    assert!(detour.succeeded(), "{}", detour.summary());
+    // Off again: byte-identical to the plain run (the tie-break is the only change).
+    s.closed_loop.detour_clearance = None;
+    assert_eq!(trajectory_csv(&run(&s)), trajectory_csv(&plain));
+}
+
+/// A negative activation clearance is refused when the scenario is validated.
+#[test]
+fn negative_detour_clearance_is_refused() {
+    let mut s = Scenario::load("robot-irregular").unwrap();
+    s.closed_loop.detour_clearance = Some(-1.0);
+    let err = s.validate().unwrap_err().to_string();
+    assert!(err.contains("closed_loop.detour_clearance"), "{err}");
+}
