@@ -177,6 +177,46 @@ fn simulate_relaxed_bounds_is_feasible_to_the_end() {
     );
 }
 
+/// The detour tie-break is on in the shipped robot-irregular file; `--detour-clearance 0`
+/// turns it off (SPEC §4's heading CLF: the plain QP falls into the junction), and a
+/// negative or non-finite clearance is refused with the field named.
+#[test]
+fn detour_clearance_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let on = ok(
+        &run_in(
+            dir.path(),
+            &["simulate", "robot-irregular", "--out", "on"],
+            None,
+        ),
+        "detour on",
+    );
+    assert!(on.contains("arrived at"), "{on}");
+    let off = ok(
+        &run_in(
+            dir.path(),
+            &[
+                "simulate",
+                "robot-irregular",
+                "--detour-clearance",
+                "0",
+                "--out",
+                "off",
+            ],
+            None,
+        ),
+        "detour off",
+    );
+    assert!(off.contains("QP infeasible"), "{off}");
+    for bad in ["--detour-clearance=-1", "--detour-clearance=nan"] {
+        fails(
+            &run_in(dir.path(), &["simulate", "robot-irregular", bad], None),
+            &["closed_loop.detour_clearance"],
+            bad,
+        );
+    }
+}
+
 #[test]
 fn simulate_irregular_and_a_user_file() {
     let dir = tempfile::tempdir().unwrap();
