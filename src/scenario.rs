@@ -170,6 +170,16 @@ pub struct TrainingSpec {
     pub learning: Option<crate::learn::LearnSettings>,
 }
 
+/// Controller settings used in the closed loop (`simulate`) but never while
+/// labelling, so that labels stay exactly SPEC §8's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClosedLoopSettings {
+    /// Activation clearance (m) of the detour tie-break of the heading CLF
+    /// (default: absent, off); see [`crate::controller::detour_heading`].
+    pub detour_clearance: Option<f64>,
+}
+
 /// A scenario file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -206,6 +216,9 @@ pub struct Scenario {
     pub cases: Vec<Case>,
     /// Learning setting.
     pub training: Option<TrainingSpec>,
+    /// Settings of the closed loop only (`simulate`), not of labelling.
+    #[serde(default)]
+    pub closed_loop: ClosedLoopSettings,
     /// Where it was loaded from (not part of the file).
     #[serde(skip)]
     pub source_name: String,
@@ -298,6 +311,9 @@ impl Scenario {
             return Err(self.invalid("name", "\"\"", "a non-empty name"));
         }
         positive("dt", self.dt)?;
+        if let Some(w) = self.closed_loop.detour_clearance {
+            non_negative("closed_loop.detour_clearance", w)?;
+        }
         positive("t_f", self.t_f)?;
         if self.t_f < self.dt {
             return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
@@ -480,6 +496,15 @@ impl Scenario {
         Ok(())
     }
 
+    /// Controller settings of the closed loop: [`Self::controller_settings`] plus
+    /// [`ClosedLoopSettings`].
+    pub fn closed_loop_settings(&self, relax_bounds: bool) -> ControllerSettings {
+        ControllerSettings {
+            detour_clearance: self.closed_loop.detour_clearance,
+            ..self.controller_settings(relax_bounds)
+        }
+    }
+
     /// Index of the type called `name`.
     pub fn type_index(&self, name: &str) -> Option<usize> {
         self.types.iter().position(|t| t.name == name)
@@ -546,6 +571,36 @@ pub fn type_disks_at(t: &ObstacleType, at: [f64; 2]) -> Vec<ActiveDisk> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shipped closed-loop settings, and the documented bearing variant: the
+    /// same scenario but for its `[training]` choices.
+    #[test]
+    fn irregular_closed_loop_and_bearing_variant() {
+        let s = Scenario::load("robot-irregular").unwrap();
+        assert_eq!(s.closed_loop.detour_clearance, Some(10.0));
+        assert_eq!(
+            Scenario::load("robot-regular").unwrap().closed_loop,
+            ClosedLoopSettings::default()
+        );
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/docs/robot-irregular-bearing.toml"
+        );
+        let b = Scenario::load(path).unwrap();
+        let (t, tb) = (s.training.as_ref().unwrap(), b.training.as_ref().unwrap());
+        assert_eq!(tb.features, Some(crate::controller::FeatureMap::Bearing));
+        let l = b.learn_settings().unwrap();
+        let two = crate::learn::LearnSettings::table_two();
+        assert_eq!(l.eps, 0.0004);
+        assert_eq!(l.schedule[2].train, 5000);
+        assert_eq!(l.svm, two.svm);
+        assert_eq!(l.schedule[1], two.schedule[1]);
+        assert_eq!((tb.horizon, tb.band, tb.at), (t.horizon, t.band, t.at));
+        assert_eq!(
+            (&b.types, &b.obstacles, &b.cases, b.closed_loop),
+            (&s.types, &s.obstacles, &s.cases, s.closed_loop)
+        );
+    }
 
     #[test]
     fn builtins_load_and_match_spec() {
