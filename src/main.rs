@@ -540,8 +540,8 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
         ("robot-regular", "learned (polar)"),
         ("robot-irregular", "plain"),
         ("robot-irregular", "learned"),
-        ("robot-irregular", "plain, no detour"),
-        ("robot-irregular", "learned, no detour"),
+        ("robot-irregular", "plain, detour"),
+        ("robot-irregular", "learned, detour"),
     ] {
         let sel: Vec<_> = r
             .outcomes

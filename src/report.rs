@@ -21,7 +21,7 @@ use crate::learn::{
 };
 use crate::model::{ModelError, model_file, training_setup};
 use crate::plot::PlotError;
-use crate::scenario::{ClosedLoopSettings, Scenario, ScenarioError};
+use crate::scenario::{Scenario, ScenarioError};
 use crate::sim::{RunSpec, SimError, Trajectory, TypeConstraint, simulate, trajectory_csv};
 
 /// Errors of `reproduce`.
@@ -448,27 +448,27 @@ pub fn reproduce(
         opts,
         &mut outcomes,
     )?;
-    // The same runs with SPEC §4's heading CLF (the shipped scenario's detour
-    // tie-break off), so the tie-break's share in the outcome stays visible.
-    let mut irregular_spec = irregular.clone();
-    irregular_spec.closed_loop = ClosedLoopSettings::default();
-    closed_loop(
-        &irregular_spec,
-        &[
-            ("plain, no detour", &[]),
-            ("learned, no detour", &irr_constraint),
-        ],
+    // The same runs with the detour tie-break of the heading CLF (off in the
+    // shipped scenario, which is SPEC §4's controller) at the turning radius
+    // v_max / u1_max, so that its share in the outcome stays visible.
+    let mut irregular_detour = irregular.clone();
+    irregular_detour.closed_loop.detour_clearance =
+        Some(irregular.limits.v_max / irregular.limits.u1_max);
+    let detour = closed_loop(
+        &irregular_detour,
+        &[("plain, detour", &[]), ("learned, detour", &irr_constraint)],
         opts,
         &mut outcomes,
     )?;
     let mut fig7 = Vec::new();
-    for ((name, p), (_, l)) in first[0].iter().zip(&first[1]) {
+    for (((name, p), (_, l)), (_, ld)) in first[0].iter().zip(&first[1]).zip(&detour[1]) {
         fig7.push((format!("case {name} plain"), p.clone()));
         fig7.push((format!("case {name} learned"), l.clone()));
+        fig7.push((format!("case {name} learned, detour"), ld.clone()));
     }
     figures.push(Figure {
         stem: "fig7_irregular_cases".into(),
-        caption: "Fig. 7: irregular obstacle, cases 1 and 2, plain and learned".into(),
+        caption: "Fig. 7: irregular obstacle, cases 1 and 2, plain and learned (SPEC controller), and learned with the detour tie-break".into(),
         svg: runs_map_svg(&irregular, "Fig. 7: irregular obstacle", &runs(&fig7))?,
     });
 
@@ -811,7 +811,7 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         "full (the paper's sample counts)"
     };
     let settings = format!(
-        "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults, plus the detour tie-break of robot-irregular's `[closed_loop]`; the `no detour` rows run without it)",
+        "training seed {}, sensor seeds {:?}, mode {mode}, wall time {:.1} s; scenarios robot-regular and robot-irregular as shipped (SPEC defaults); the robot-irregular `detour` rows add the detour tie-break of the heading CLF at clearance v_max / u1_max",
         r.seed,
         r.outcomes
             .iter()

@@ -577,7 +577,8 @@ mod tests {
     #[test]
     fn irregular_closed_loop_and_bearing_variant() {
         let s = Scenario::load("robot-irregular").unwrap();
-        assert_eq!(s.closed_loop.detour_clearance, Some(10.0));
+        // SPEC §4's controller in both shipped robot files.
+        assert_eq!(s.closed_loop, ClosedLoopSettings::default());
         assert_eq!(
             Scenario::load("robot-regular").unwrap().closed_loop,
             ClosedLoopSettings::default()

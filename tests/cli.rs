@@ -177,16 +177,23 @@ fn simulate_relaxed_bounds_is_feasible_to_the_end() {
     );
 }
 
-/// The detour tie-break is on in the shipped robot-irregular file; `--detour-clearance 0`
-/// turns it off (SPEC §4's heading CLF: the plain QP falls into the junction), and a
-/// negative or non-finite clearance is refused with the field named.
+/// The shipped robot-irregular file is SPEC §4's heading CLF (the plain QP falls into
+/// the junction); `--detour-clearance 10` turns the detour tie-break on, and a negative
+/// or non-finite clearance is refused with the field named.
 #[test]
 fn detour_clearance_flag() {
     let dir = tempfile::tempdir().unwrap();
     let on = ok(
         &run_in(
             dir.path(),
-            &["simulate", "robot-irregular", "--out", "on"],
+            &[
+                "simulate",
+                "robot-irregular",
+                "--detour-clearance",
+                "10",
+                "--out",
+                "on",
+            ],
             None,
         ),
         "detour on",
@@ -195,14 +202,7 @@ fn detour_clearance_flag() {
     let off = ok(
         &run_in(
             dir.path(),
-            &[
-                "simulate",
-                "robot-irregular",
-                "--detour-clearance",
-                "0",
-                "--out",
-                "off",
-            ],
+            &["simulate", "robot-irregular", "--out", "off"],
             None,
         ),
         "detour off",
