@@ -13,13 +13,15 @@
 //!   lane through a heading reference `θ_d = clamp(-k (y - y_lane), ±θ_max)`.
 //! - [`DrivingController`]: the QP of paper eqs. "obj"/"objf" with the robot's
 //!   cost (SPEC §5); the learned row `dH/dz · z' + pH H >= 0` (paper eq.
-//!   "feaset") with `z'` including the other car's motion, relaxed while `H < 0`
-//!   (SPEC §11). "Feasible": some `u` in the box meets every hard row (1e-9).
+//!   "feaset") with `z'` including the other car's motion, one row per learned
+//!   surface, each relaxed (own slack) while its own `H_k < 0` (SPEC §11).
+//!   "Feasible": some `u` in the box meets every hard row (1e-9).
 //! - Learning for the moving type (paper §IV, SPEC §8–9) with 5 features
 //!   `z = (x - xo, y - yo, vx - vxo, vy - vyo, θ)`, horizon-`N` labels and the
-//!   feedback loop of [`crate::learn`] (replace, keep negatives, top-up, stop
-//!   on the 95 % Wilson bound, keep the best measured surface).
-//! - [`run_overtaking`], [`train_overtaking`], [`DrivingModel`] (JSON).
+//!   feedback loop of [`crate::learn`] (replace or join, keep negatives,
+//!   top-up, stop on the 95 % Wilson bound, keep the best measured surfaces).
+//! - [`run_overtaking`], [`train_overtaking`], [`DrivingModel`] (JSON; lists
+//!   every surface the QP uses; older files with one `surface` still load).
 //!
 //! # Training choices (measured; details in `scenarios/overtaking.toml`)
 //!
@@ -36,6 +38,22 @@
 //!   back exactly into raw-feature `Q`, `q`, `c` by
 //!   [`Quadratic5::from_scaled_form`]) made no measurable difference, so the
 //!   kernel stays the paper's on raw `z`.
+//!
+//! - **Combine** (`combine` in `[training]`, default `replace`): with `join`
+//!   every surface is kept (one row each, admissible where all `H_k >= 0`).
+//!   Measured on seeds 1–3: iteration rates first below 0.001 at iterations
+//!   7 / 5 / 6 (lowest 0.0006–0.0008),
+//!   tested 0.0010 / 0.0006 / 0.0010 (23/22215, 12/21629, 23/22534; replace:
+//!   23/22561, 55/23545, 28/22983), coverage 0.60–0.62 (replace 0.63–0.65),
+//!   generalization rate 0.036–0.050 (replace 0.068–0.081), 6–7 surfaces;
+//!   seeds 4, 5: 0.0005 / 0.0008 (replace 0.0008 / 0.0016), closed loop
+//!   passes. But the closed loop is lost on seed 2: the start (60 m
+//!   behind) lies outside the later surfaces, their relaxed rows turn the ego
+//!   left as far as the left-edge row allows, and at 0.6 s the still-hard
+//!   first row asks for
+//!   more braking or turning than the box and the left-edge row allow (one
+//!   shared slack instead of one per row, or `soft_weight` 1e2: the same).
+//!   Hence `replace` stays the default and `join` an option.
 //!
 //! Result (seeds 1–3, ~22 s each): iteration rates 0.0014–0.0016 by iteration
 //! 5–7, tested 0.0010 / 0.0023 / 0.0012 on ~23k admissible states, coverage
@@ -57,7 +75,7 @@ use thiserror::Error;
 
 use crate::barrier::{Row, speed_rows, wrap_angle};
 use crate::controller::RobotLimits;
-use crate::learn::{Evaluation, IterationCounts, IterationRow, Measured, wilson_upper};
+use crate::learn::{Combine, Evaluation, IterationCounts, IterationRow, Measured, wilson_upper};
 use crate::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
 use crate::qp::{QpError, QpProblem, QpSolver, QpStatus};
 use crate::svm::{QuadraticForm, SvmError, SvmParams, fit};
@@ -429,12 +447,21 @@ pub struct DrivingTraining {
     /// infeasible states shuffled together).
     #[serde(default)]
     pub fresh_negative_share: f64,
+    /// How each new surface combines with the earlier ones: `replace` (the
+    /// new one alone, the paper's wording; default) or `join` (keep every
+    /// surface, one learned row each, admissible where every `H_k >= 0`).
+    #[serde(default = "default_combine")]
+    pub combine: Combine,
     /// Per-iteration counts (the last repeats).
     pub schedule: Vec<IterationCounts>,
 }
 
 fn unit_scale() -> [f64; FEATURES] {
     [1.0; FEATURES]
+}
+
+fn default_combine() -> Combine {
+    Combine::Replace
 }
 
 impl DrivingTraining {
@@ -941,12 +968,14 @@ impl DrivingController {
         self.scenario.road.lane_center(lane)
     }
 
-    /// Hard rows at `s` (speed, edges, disk, learned), as used by [`Self::solve`].
+    /// Hard rows at `s` (speed, edges, disk, one learned row per surface of
+    /// `learned`, each relaxed while its own `H < 0`), as used by
+    /// [`Self::solve`]. Returns the smallest `H` (None without surfaces).
     pub fn build_rows(
         &mut self,
         s: &RobotState,
         o: &ObstacleState,
-        learned: Option<&Quadratic5>,
+        learned: &[Quadratic5],
     ) -> Result<Option<f64>, DrivingError> {
         let sc = &self.scenario;
         let g = sc.gains;
@@ -960,14 +989,14 @@ impl DrivingController {
         }
         let disk = moving_disk_row(s, o, sc.other.safe_distance, g.p1, g.p2)?;
         self.rows.push((disk.row, RowKind::Disk, false));
-        let mut h_value = None;
-        if let Some(h) = learned {
+        let mut h_value: Option<f64> = None;
+        for h in learned {
             let (row, value) = learned_row(h, s, o, g.p_h);
             if !(row.c.is_finite() && row.a.iter().all(|v| v.is_finite()) && value.is_finite()) {
                 return Err(DrivingError::NotFinite("learned", *s));
             }
             self.rows.push((row, RowKind::Learned, value < 0.0));
-            h_value = Some(value);
+            h_value = Some(h_value.map_or(value, |m| m.min(value)));
         }
         Ok(h_value)
     }
@@ -977,31 +1006,43 @@ impl DrivingController {
         &self.rows
     }
 
-    /// Solves the QP at `s` with the other car at `o`.
+    /// Solves the QP at `s` with the other car at `o` and one learned row per
+    /// surface of `learned` (none: the plain CBF-QP). Each relaxed learned
+    /// row has its own slack.
     pub fn solve(
         &mut self,
         s: &RobotState,
         o: &ObstacleState,
-        learned: Option<&Quadratic5>,
+        learned: &[Quadratic5],
     ) -> Result<DriveOutcome, DrivingError> {
         let h_value = self.build_rows(s, o, learned)?;
         let sc = &self.scenario;
         let lim = sc.limits;
         let g = sc.gains;
-        let n_soft = usize::from(self.rows.iter().any(|r| r.2));
+        let n_soft = self.rows.iter().filter(|r| r.2).count();
         let n = 4 + n_soft;
-        let mut diag = [2.0; 5];
-        diag[4] = 2.0 * g.soft_weight;
-        let linear = [0.0; 5];
+        let n_rows = 4 + self.rows.len() + 2;
+        if n > self.solver.max_vars() || n_rows > self.solver.max_rows() {
+            self.solver = QpSolver::new(n.max(6), n_rows.max(16));
+        }
+        let mut diag = vec![2.0; n];
+        diag[4..].iter_mut().for_each(|d| *d = 2.0 * g.soft_weight);
+        let linear = vec![0.0; n];
         self.a.clear();
         self.b.clear();
-        let push = |coef: [f64; 4], slack: bool, b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
-            av.extend_from_slice(&coef);
-            if n_soft == 1 {
-                av.push(if slack { 1.0 } else { 0.0 });
-            }
-            bv.push(b);
-        };
+        // The k-th relaxed row (in row order) uses slack variable 4 + k.
+        let mut soft_seen = 0usize;
+        let mut push =
+            |coef: [f64; 4], slack: bool, b: f64, av: &mut Vec<f64>, bv: &mut Vec<f64>| {
+                av.extend_from_slice(&coef);
+                for k in 0..n_soft {
+                    av.push(if slack && k == soft_seen { 1.0 } else { 0.0 });
+                }
+                if slack {
+                    soft_seen += 1;
+                }
+                bv.push(b);
+            };
         push(
             [1.0, 0.0, 0.0, 0.0],
             false,
@@ -1064,7 +1105,7 @@ impl DrivingController {
             &mut self.a,
             &mut self.b,
         );
-        let problem = QpProblem::diagonal(&diag[..n], &linear[..n], &self.a, &self.b);
+        let problem = QpProblem::diagonal(&diag, &linear, &self.a, &self.b);
         match self.solver.solve(&problem)? {
             QpStatus::Solved => {
                 let x = self.solver.x();
@@ -1177,7 +1218,7 @@ pub fn simulate_overtaking(
 ) -> Result<(Vec<DriveStep>, OvertakingReport), DrivingError> {
     let motion = scenario.other_motion();
     let mut ctl = DrivingController::new(scenario);
-    let h = model.map(|m| &m.surface);
+    let h: &[Quadratic5] = model.map_or(&[], |m| &m.surfaces);
     let n = (scenario.t_f / scenario.dt).round() as usize;
     let mut s: RobotState = scenario.ego.start;
     let mut steps = Vec::with_capacity(n + 1);
@@ -1485,12 +1526,13 @@ pub fn scaled_features(sc: &DrivingScenario, z: &Situation) -> [f64; FEATURES] {
     f
 }
 
-/// Labels one situation at horizon `N` with the learned row `h` (if any).
+/// Labels one situation at horizon `N` with one learned row per surface of
+/// `h` (none: the plain QP); admissible needs every `H_k >= 0`.
 pub fn label_situation(
     sc: &DrivingScenario,
     ctl: &mut DrivingController,
     z: &Situation,
-    h: Option<&Quadratic5>,
+    h: &[Quadratic5],
 ) -> Result<DriveLabel, DrivingError> {
     let (mut s, motion) = situation_states(sc, z);
     let o = ObstacleState::of(&motion, 0.0);
@@ -1501,7 +1543,7 @@ pub fn label_situation(
     let admissible = disk.b >= 0.0
         && disk.psi1 >= 0.0
         && edges.iter().all(|e| e.b >= 0.0 && e.psi1 >= 0.0)
-        && h.is_none_or(|h| h.value_gradient(&features(&s, &o)).0 >= 0.0);
+        && admits(h, &features(&s, &o));
     if !admissible {
         return Ok(DriveLabel::NotAdmissible);
     }
@@ -1555,10 +1597,15 @@ pub fn sample_situations(
         .collect()
 }
 
+/// Every surface of `h` is non-negative at `z` (true without surfaces).
+fn admits(h: &[Quadratic5], z: &[f64; FEATURES]) -> bool {
+    h.iter().all(|q| q.value_gradient(z).0 >= 0.0)
+}
+
 fn label_all(
     sc: &DrivingScenario,
     zs: &[Situation],
-    h: Option<&Quadratic5>,
+    h: &[Quadratic5],
 ) -> Result<Vec<DriveLabel>, DrivingError> {
     zs.par_iter()
         .map_init(
@@ -1568,9 +1615,10 @@ fn label_all(
         .collect()
 }
 
-/// A trained model of the moving type, saved as JSON.
+/// A trained model of the moving type, saved as JSON. Files written before
+/// `surfaces` existed carry a single `surface`; they load as one surface.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, try_from = "DrivingModelFile")]
 pub struct DrivingModel {
     /// Scenario it was trained on.
     pub scenario: String,
@@ -1585,12 +1633,67 @@ pub struct DrivingModel {
     pub feature_scale: [f64; FEATURES],
     /// Training seed.
     pub seed: u64,
-    /// The hypersurface `H(z) = z^T Q z + q^T z + c`.
-    pub surface: Quadratic5,
+    /// How the surfaces were combined in training.
+    pub combine: Combine,
+    /// Every hypersurface `H_k(z) = z^T Q_k z + q_k^T z + c_k` (raw features)
+    /// whose row the QP uses, one row each (at least one).
+    pub surfaces: Vec<Quadratic5>,
     /// The iteration table.
     pub table: Vec<IterationRow>,
     /// The final evaluation.
     pub evaluation: Evaluation,
+}
+
+/// The on-disk form of [`DrivingModel`]: `surfaces`, or the older single `surface`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct DrivingModelFile {
+    scenario: String,
+    features: Vec<String>,
+    horizon: usize,
+    kernel: [f64; 2],
+    #[serde(default = "unit_scale")]
+    feature_scale: [f64; FEATURES],
+    seed: u64,
+    #[serde(default = "default_combine")]
+    combine: Combine,
+    #[serde(default)]
+    surface: Option<Quadratic5>,
+    #[serde(default)]
+    surfaces: Option<Vec<Quadratic5>>,
+    table: Vec<IterationRow>,
+    evaluation: Evaluation,
+}
+
+impl TryFrom<DrivingModelFile> for DrivingModel {
+    type Error = DrivingError;
+    fn try_from(f: DrivingModelFile) -> Result<Self, DrivingError> {
+        let invalid = |value: &str| DrivingError::Invalid {
+            source_name: "model".into(),
+            field: "surfaces".into(),
+            value: value.into(),
+            expected: "either `surfaces` (a non-empty list) or the older single `surface`".into(),
+        };
+        let surfaces = match (f.surface, f.surfaces) {
+            (Some(one), None) => vec![one],
+            (None, Some(list)) if !list.is_empty() => list,
+            (None, Some(_)) => return Err(invalid("[]")),
+            (None, None) => return Err(invalid("missing")),
+            (Some(_), Some(_)) => return Err(invalid("both `surface` and `surfaces`")),
+        };
+        Ok(Self {
+            scenario: f.scenario,
+            features: f.features,
+            horizon: f.horizon,
+            kernel: f.kernel,
+            feature_scale: f.feature_scale,
+            seed: f.seed,
+            combine: f.combine,
+            surfaces,
+            table: f.table,
+            evaluation: f.evaluation,
+        })
+    }
 }
 
 impl DrivingModel {
@@ -1621,19 +1724,20 @@ impl DrivingModel {
             path: path.to_owned(),
             message: e.to_string(),
         })?;
-        let s = &m.surface;
-        if !(s.c.is_finite()
-            && s.q_vec
-                .iter()
-                .chain(s.q_mat.iter().flatten())
-                .all(|v| v.is_finite()))
-        {
-            return Err(DrivingError::Invalid {
-                source_name: path.to_owned(),
-                field: "surface".into(),
-                value: "non-finite coefficient".into(),
-                expected: "finite Q, q, c".into(),
-            });
+        for (k, s) in m.surfaces.iter().enumerate() {
+            if !(s.c.is_finite()
+                && s.q_vec
+                    .iter()
+                    .chain(s.q_mat.iter().flatten())
+                    .all(|v| v.is_finite()))
+            {
+                return Err(DrivingError::Invalid {
+                    source_name: path.to_owned(),
+                    field: format!("surfaces[{k}]"),
+                    value: "non-finite coefficient".into(),
+                    expected: "finite Q, q, c".into(),
+                });
+            }
         }
         Ok(m)
     }
@@ -1658,7 +1762,8 @@ fn counts(labels: &[DriveLabel]) -> (usize, usize) {
 }
 
 /// Feedback training of the moving type (paper §IV-C; SPEC §8): the new
-/// hypersurface replaces the old, earlier infeasible states stay in the
+/// hypersurface replaces the old (or, with `combine = "join"`, joins the
+/// earlier ones: one more row), earlier infeasible states stay in the
 /// training set, and extra batches are drawn while the infeasible class is
 /// short. Returns the model (whose `table` is the iteration table; format it
 /// with [`crate::learn::format_table`]).
@@ -1669,11 +1774,12 @@ pub fn train_overtaking(
 ) -> Result<DrivingModel, DrivingError> {
     let t = &sc.training;
     let svm = t.svm();
-    let mut h: Option<Quadratic5> = None;
+    // The surfaces whose rows the QP uses (one with `replace`, all so far with `join`).
+    let mut h: Vec<Quadratic5> = Vec::new();
     let mut table = Vec::new();
     let mut negatives: Vec<Situation> = Vec::new();
-    // The surface with the lowest measured rate (rate of iteration k+1 belongs to H_k).
-    let mut best: Option<(f64, Quadratic5)> = None;
+    // The surfaces with the lowest measured rate (rate of iteration k+1 belongs to those of k).
+    let mut best: Option<(f64, Vec<Quadratic5>)> = None;
     for k in 0..t.max_iterations {
         let c = t.counts(k);
         progress(&format!(
@@ -1682,17 +1788,15 @@ pub fn train_overtaking(
             c.rate_samples
         ));
         let zs = sample_situations(sc, c.rate_samples, t.dx, seed_for(seed, k, 1));
-        let labels = label_all(sc, &zs, h.as_ref())?;
+        let labels = label_all(sc, &zs, &h)?;
         let (adm, inf) = counts(&labels);
         let rate = measured(inf, adm).value;
         progress(&format!(
             "iteration {}: rate {rate:.5} ({inf} of {adm})",
             k + 1
         ));
-        if let Some(hk) = &h
-            && best.as_ref().is_none_or(|(r, _)| rate < *r)
-        {
-            best = Some((rate, hk.clone()));
+        if !h.is_empty() && best.as_ref().is_none_or(|(r, _)| rate < *r) {
+            best = Some((rate, h.clone()));
         }
         let mut row = IterationRow {
             iteration: k + 1,
@@ -1726,7 +1830,7 @@ pub fn train_overtaking(
                 t.dx,
                 seed_for(seed, k, 16 + batch as u64),
             );
-            let extra_labels = label_all(sc, &extra, h.as_ref())?;
+            let extra_labels = label_all(sc, &extra, &h)?;
             pool.extend(
                 extra
                     .iter()
@@ -1785,12 +1889,15 @@ pub fn train_overtaking(
         row.accuracy_samples = held.len();
         row.support_vectors = model.support_vectors.len();
         table.push(row);
-        h = Some(hk);
+        match t.combine {
+            Combine::Join => h.push(hk),
+            Combine::Replace => h = vec![hk],
+        }
     }
     // A surface fitted in the last iteration has no measured rate; keep the best measured one.
-    let surface = best
+    let surfaces = best
         .map(|b| b.1)
-        .or(h)
+        .or_else(|| (!h.is_empty()).then_some(h))
         .ok_or_else(|| DrivingError::Invalid {
             source_name: sc.source_name.clone(),
             field: "training".into(),
@@ -1798,7 +1905,7 @@ pub fn train_overtaking(
             expected: "a band in which the plain QP is sometimes infeasible".into(),
         })?;
     progress("final evaluation");
-    let evaluation = evaluate_surface(sc, &surface, seed)?;
+    let evaluation = evaluate_surface(sc, &surfaces, seed)?;
     Ok(DrivingModel {
         scenario: sc.name.clone(),
         features: ["x - xo", "y - yo", "vx - vxo", "vy - vyo", "theta"]
@@ -1808,29 +1915,31 @@ pub fn train_overtaking(
         kernel: [t.k1, t.k2],
         feature_scale: t.feature_scale,
         seed,
-        surface,
+        combine: t.combine,
+        surfaces,
         table,
         evaluation,
     })
 }
 
-/// In-band rate, generalization and coverage (SPEC §9) of `h`.
+/// In-band rate, generalization and coverage (SPEC §9) of the surfaces `h`
+/// (one learned row each; admissible where every `H_k >= 0`).
 pub fn evaluate_surface(
     sc: &DrivingScenario,
-    h: &Quadratic5,
+    h: &[Quadratic5],
     seed: u64,
 ) -> Result<Evaluation, DrivingError> {
     let t = &sc.training;
     let test = sample_situations(sc, t.test_samples, t.dx, seed_for(seed, 1000, 2));
-    let with = label_all(sc, &test, Some(h))?;
+    let with = label_all(sc, &test, h)?;
     let (adm, inf) = counts(&with);
-    let plain = label_all(sc, &test, None)?;
+    let plain = label_all(sc, &test, &[])?;
     let mut feasible_plain = 0;
     let mut covered = 0;
     for (z, l) in test.iter().zip(&plain) {
         if *l == DriveLabel::Feasible {
             feasible_plain += 1;
-            if h.value_gradient(&situation_features(sc, z)).0 >= 0.0 {
+            if admits(h, &situation_features(sc, z)) {
                 covered += 1;
             }
         }
@@ -1841,8 +1950,8 @@ pub fn evaluate_surface(
         t.generalization_dx,
         seed_for(seed, 1000, 3),
     );
-    let gen_with = label_all(sc, &gen_states, Some(h))?;
-    let gen_plain = label_all(sc, &gen_states, None)?;
+    let gen_with = label_all(sc, &gen_states, h)?;
+    let gen_plain = label_all(sc, &gen_states, &[])?;
     let (gadm, ginf) = counts(&gen_with);
     let gen_in_c = gen_plain
         .iter()
@@ -1868,7 +1977,7 @@ pub fn plain_infeasibility(
     seed: u64,
 ) -> Result<Measured, DrivingError> {
     let zs = sample_situations(sc, n, sc.training.dx, seed_for(seed, 0, 1));
-    let labels = label_all(sc, &zs, None)?;
+    let labels = label_all(sc, &zs, &[])?;
     let (adm, inf) = counts(&labels);
     Ok(measured(inf, adm))
 }
@@ -2078,6 +2187,116 @@ mod tests {
         assert!(DrivingScenario::from_toml(&text, "x").is_err());
     }
 
+    #[test]
+    fn combine_parses_and_defaults_to_replace() {
+        let sc = DrivingScenario::load("overtaking").unwrap();
+        assert_eq!(sc.training.combine, Combine::Replace);
+        let text = OVERTAKING_TOML.replace("combine = \"replace\"", "combine = \"join\"");
+        let sc = DrivingScenario::from_toml(&text, "x").unwrap();
+        assert_eq!(sc.training.combine, Combine::Join);
+        let text = OVERTAKING_TOML.replace("combine = \"replace\"", "combine = \"both\"");
+        let err = DrivingScenario::from_toml(&text, "x")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("combine"), "{err}");
+    }
+
+    fn test_surface(c: f64) -> Quadratic5 {
+        Quadratic5 {
+            q_mat: [[0.0; 5]; 5],
+            q_vec: [0.0, -1.0, 0.0, 0.0, 0.0],
+            c,
+        }
+    }
+
+    fn test_model(surfaces: Vec<Quadratic5>) -> DrivingModel {
+        let m = measured(0, 1);
+        DrivingModel {
+            scenario: "overtaking".into(),
+            features: vec![],
+            horizon: 30,
+            kernel: [0.9, 0.4],
+            feature_scale: [1.0; FEATURES],
+            seed: 1,
+            combine: Combine::Join,
+            surfaces,
+            table: vec![],
+            evaluation: Evaluation {
+                in_band_rate: m,
+                generalization_rate: m,
+                generalization_h_nonnegative: m,
+                coverage: m,
+            },
+        }
+    }
+
+    /// Models list every surface; a file with the older single `surface` loads as one surface;
+    /// neither, both, an empty list or a non-finite coefficient is rejected, naming the field.
+    #[test]
+    fn model_files_old_and_new() {
+        let model = test_model(vec![test_surface(1.0), test_surface(2.0)]);
+        let json = serde_json::to_string(&model).unwrap();
+        assert_eq!(DrivingModel::from_json(&json, "m").unwrap(), model);
+        let mut v: serde_json::Value = serde_json::from_str(&json).unwrap();
+        let obj = v.as_object_mut().unwrap();
+        let list = obj.remove("surfaces").unwrap();
+        obj.remove("combine");
+        obj.insert("surface".into(), list[0].clone());
+        let old = DrivingModel::from_json(&v.to_string(), "old").unwrap();
+        assert_eq!(old.surfaces, vec![test_surface(1.0)]);
+        assert_eq!(old.combine, Combine::Replace);
+        let obj = v.as_object_mut().unwrap();
+        obj.insert("surfaces".into(), list.clone());
+        let err = DrivingModel::from_json(&v.to_string(), "both")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("surfaces"), "{err}");
+        let obj = v.as_object_mut().unwrap();
+        obj.remove("surface");
+        obj.insert("surfaces".into(), serde_json::json!([]));
+        assert!(DrivingModel::from_json(&v.to_string(), "empty").is_err());
+        let obj = v.as_object_mut().unwrap();
+        obj.remove("surfaces");
+        assert!(DrivingModel::from_json(&v.to_string(), "none").is_err());
+        let text = json.replacen("\"c\":2.0", "\"c\":1e999", 1);
+        assert!(text != json);
+        assert!(DrivingModel::from_json(&text, "inf").is_err());
+    }
+
+    /// One learned row per surface, each relaxed while its own `H < 0` with its own slack.
+    #[test]
+    fn one_row_per_surface_each_relaxed_by_its_own_h() {
+        let sc = DrivingScenario::load("overtaking").unwrap();
+        let mut ctl = DrivingController::new(&sc);
+        let o = ObstacleState {
+            p: [60.0, 0.0],
+            v: [16.0, 0.0],
+            a: [0.0, 0.0],
+        };
+        let s = [0.0, 1.0, 0.0, 28.0];
+        // H = c - y: at y = 1 the first is >= 0 (hard), the other two < 0 (relaxed).
+        let hs = [test_surface(3.0), test_surface(0.5), test_surface(-2.0)];
+        let h = ctl.build_rows(&s, &o, &hs).unwrap();
+        assert_eq!(h, Some(-3.0));
+        let learned: Vec<bool> = ctl
+            .rows()
+            .iter()
+            .filter(|r| r.1 == RowKind::Learned)
+            .map(|r| r.2)
+            .collect();
+        assert_eq!(learned, vec![false, true, true]);
+        let DriveOutcome::Feasible { h, .. } = ctl.solve(&s, &o, &hs).unwrap() else {
+            panic!("infeasible");
+        };
+        assert_eq!(h, Some(-3.0));
+        // Many surfaces grow the solver beyond its initial size.
+        let many: Vec<Quadratic5> = (0..20).map(|k| test_surface(-(k as f64))).collect();
+        assert!(matches!(
+            ctl.solve(&s, &o, &many).unwrap(),
+            DriveOutcome::Feasible { .. }
+        ));
+    }
+
     /// Far behind the other car in the free lane the QP is feasible; the rows are met at the optimum.
     #[test]
     fn qp_feasibility_sanity() {
@@ -2089,7 +2308,7 @@ mod tests {
             a: [0.0, 0.0],
         };
         let s = [0.0, 0.0, 0.0, 28.0];
-        let DriveOutcome::Feasible { u, .. } = ctl.solve(&s, &o, None).unwrap() else {
+        let DriveOutcome::Feasible { u, .. } = ctl.solve(&s, &o, &[]).unwrap() else {
             panic!("expected feasible");
         };
         assert!(u[0].abs() <= 0.2 + 1e-12 && u[1].abs() <= 0.5 + 1e-12);
@@ -2102,7 +2321,7 @@ mod tests {
             v: [8.0, 0.0],
             a: [0.0, 0.0],
         };
-        assert_eq!(ctl.solve(&s, &o, None).unwrap(), DriveOutcome::Infeasible);
+        assert_eq!(ctl.solve(&s, &o, &[]).unwrap(), DriveOutcome::Infeasible);
     }
 }
 

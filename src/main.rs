@@ -407,6 +407,11 @@ fn run_train_driving(args: &TrainArgs, pool: &rayon::ThreadPool) -> Result<()> {
     })?;
     bar.finish_and_clear();
     print!("{}", format_table(&model.table, &model.evaluation));
+    println!(
+        "surfaces in the QP: {} (combine = {:?})",
+        model.surfaces.len(),
+        model.combine
+    );
     model.save(&args.out)?;
     println!("model written to {}", args.out.display());
     Ok(())
