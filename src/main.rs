@@ -539,12 +539,18 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
         "{}",
         format_table(&r.irregular.table, &r.irregular.evaluation)
     );
+    println!("Table II with bearing features (robot-irregular):");
+    print!(
+        "{}",
+        format_table(&r.irregular_bearing.table, &r.irregular_bearing.evaluation)
+    );
     for (scenario, controller) in [
         ("robot-regular", "plain"),
         ("robot-regular", "learned"),
         ("robot-regular", "learned (polar)"),
         ("robot-irregular", "plain"),
         ("robot-irregular", "learned"),
+        ("robot-irregular", "learned (bearing)"),
         ("robot-irregular", "plain, detour"),
         ("robot-irregular", "learned, detour"),
     ] {

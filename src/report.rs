@@ -145,6 +145,8 @@ pub struct Reproduction {
     pub regular_polar: Study,
     /// Table II study.
     pub irregular: Study,
+    /// Table II study with bearing features (ours).
+    pub irregular_bearing: Study,
     /// Closed-loop outcomes.
     pub outcomes: Vec<Outcome>,
     /// Overtaking training study (features: relative position and velocity, heading).
@@ -200,10 +202,10 @@ fn run_study(
         settings: learn.clone(),
     };
     let model = model_file(scenario, &setting, &learn, &trained, opts.seed)?;
-    let suffix = if setting.features == FeatureMap::Relative {
-        ""
-    } else {
-        "_polar"
+    let suffix = match setting.features {
+        FeatureMap::Relative => "",
+        FeatureMap::Polar => "_polar",
+        FeatureMap::Bearing => "_bearing",
     };
     write_atomic(
         &opts
@@ -441,10 +443,17 @@ pub fn reproduce(
         )?,
     });
     let irr_constraint = constraint_of(&irregular, &irr_trained, irr_setting.features)?;
+    let (bearing_study, bearing_trained, bearing_setting) =
+        run_study(&irregular, Some(FeatureMap::Bearing), opts, progress)?;
+    let bearing_constraint = constraint_of(&irregular, &bearing_trained, bearing_setting.features)?;
     progress("Fig. 7: irregular cases");
     let first = closed_loop(
         &irregular,
-        &[("plain", &[]), ("learned", &irr_constraint)],
+        &[
+            ("plain", &[]),
+            ("learned", &irr_constraint),
+            ("learned (bearing)", &bearing_constraint),
+        ],
         opts,
         &mut outcomes,
     )?;
@@ -461,14 +470,21 @@ pub fn reproduce(
         &mut outcomes,
     )?;
     let mut fig7 = Vec::new();
-    for (((name, p), (_, l)), (_, ld)) in first[0].iter().zip(&first[1]).zip(&detour[1]) {
+    for (k, (name, p)) in first[0].iter().enumerate() {
         fig7.push((format!("case {name} plain"), p.clone()));
-        fig7.push((format!("case {name} learned"), l.clone()));
-        fig7.push((format!("case {name} learned, detour"), ld.clone()));
+        fig7.push((format!("case {name} learned"), first[1][k].1.clone()));
+        fig7.push((
+            format!("case {name} learned (bearing)"),
+            first[2][k].1.clone(),
+        ));
+        fig7.push((
+            format!("case {name} learned, detour"),
+            detour[1][k].1.clone(),
+        ));
     }
     figures.push(Figure {
         stem: "fig7_irregular_cases".into(),
-        caption: "Fig. 7: irregular obstacle, cases 1 and 2, plain and learned (SPEC controller), and learned with the detour tie-break".into(),
+        caption: "Fig. 7: irregular obstacle, cases 1 and 2: plain, learned with the paper's and with bearing features (SPEC controller), and learned (paper features) with the detour tie-break".into(),
         svg: runs_map_svg(&irregular, "Fig. 7: irregular obstacle", &runs(&fig7))?,
     });
 
@@ -517,6 +533,7 @@ pub fn reproduce(
         regular: reg_study,
         regular_polar: polar_study,
         irregular: irr_study,
+        irregular_bearing: bearing_study,
         outcomes,
         seed: opts.seed,
         quick: opts.quick,
@@ -780,6 +797,10 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
         .into_iter()
         .map(Vec::from)
         .collect();
+    let t2b: Vec<Vec<String>> = comparison_rows(&r.irregular_bearing, &PAPER_TABLE_II)
+        .into_iter()
+        .map(Vec::from)
+        .collect();
     let summary = outcome_summary(&r.outcomes);
     let detail = outcome_rows(&r.outcomes);
     write_atomic(
@@ -793,6 +814,10 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     write_atomic(
         &out.join("table2.csv"),
         csv_table(&TABLE_HEADER, &t2).as_bytes(),
+    )?;
+    write_atomic(
+        &out.join("table2_bearing.csv"),
+        csv_table(&TABLE_HEADER, &t2b).as_bytes(),
     )?;
     write_atomic(
         &out.join("closed_loop.csv"),
@@ -839,6 +864,11 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
             &t2,
             &r.irregular,
         ),
+        (
+            "Table II with bearing features (ours: dx, dy, phi = theta - bearing, v)",
+            &t2b,
+            &r.irregular_bearing,
+        ),
     ] {
         let _ = writeln!(md, "## {title}\n\n{}", md_table(&TABLE_HEADER, rows));
         let _ = writeln!(
@@ -849,10 +879,11 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     }
     let _ = writeln!(
         md,
-        "## Extra metrics\n\n- {}\n- {} (polar)\n- {}\n",
+        "## Extra metrics\n\n- {}\n- {} (polar)\n- {}\n- {} (bearing)\n",
         coverage_line(&r.regular),
         coverage_line(&r.regular_polar),
-        coverage_line(&r.irregular)
+        coverage_line(&r.irregular),
+        coverage_line(&r.irregular_bearing)
     );
     let _ = writeln!(
         md,
@@ -888,6 +919,11 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     );
     let _ = writeln!(
         h,
+        "<h2 id=\"table2-bearing\">Table II with bearing features (ours: dx, dy, φ = θ − bearing, v)</h2>\n{}",
+        html_table(&TABLE_HEADER, &t2b)
+    );
+    let _ = writeln!(
+        h,
         "<h2 id=\"overtaking\">Overtaking (paper §V-B: about 6 iterations to a rate below 0.001)</h2>\n<pre>{}</pre>\n<ul>{}</ul>",
         html_escape(&format_table(&r.overtaking.table, &r.overtaking.evaluation)),
         r.overtaking_runs
@@ -901,10 +937,11 @@ fn write_outputs(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(),
     );
     let _ = writeln!(
         h,
-        "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{} (polar)</li><li>{}</li></ul>",
+        "<h2 id=\"extra\">Extra metrics (not in the paper)</h2>\n<ul><li>{}</li><li>{} (polar)</li><li>{}</li><li>{} (bearing)</li></ul>",
         html_escape(&coverage_line(&r.regular)),
         html_escape(&coverage_line(&r.regular_polar)),
-        html_escape(&coverage_line(&r.irregular))
+        html_escape(&coverage_line(&r.irregular)),
+        html_escape(&coverage_line(&r.irregular_bearing))
     );
     let _ = writeln!(
         h,

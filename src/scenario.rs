@@ -572,35 +572,16 @@ pub fn type_disks_at(t: &ObstacleType, at: [f64; 2]) -> Vec<ActiveDisk> {
 mod tests {
     use super::*;
 
-    /// The shipped closed-loop settings, and the documented bearing variant: the
-    /// same scenario but for its `[training]` choices.
+    /// Both shipped robot files are SPEC §4's controller (no detour tie-break).
     #[test]
-    fn irregular_closed_loop_and_bearing_variant() {
-        let s = Scenario::load("robot-irregular").unwrap();
-        // SPEC §4's controller in both shipped robot files.
-        assert_eq!(s.closed_loop, ClosedLoopSettings::default());
-        assert_eq!(
-            Scenario::load("robot-regular").unwrap().closed_loop,
-            ClosedLoopSettings::default()
-        );
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/docs/robot-irregular-bearing.toml"
-        );
-        let b = Scenario::load(path).unwrap();
-        let (t, tb) = (s.training.as_ref().unwrap(), b.training.as_ref().unwrap());
-        assert_eq!(tb.features, Some(crate::controller::FeatureMap::Bearing));
-        let l = b.learn_settings().unwrap();
-        let two = crate::learn::LearnSettings::table_two();
-        assert_eq!(l.eps, 0.0004);
-        assert_eq!(l.schedule[2].train, 5000);
-        assert_eq!(l.svm, two.svm);
-        assert_eq!(l.schedule[1], two.schedule[1]);
-        assert_eq!((tb.horizon, tb.band, tb.at), (t.horizon, t.band, t.at));
-        assert_eq!(
-            (&b.types, &b.obstacles, &b.cases, b.closed_loop),
-            (&s.types, &s.obstacles, &s.cases, s.closed_loop)
-        );
+    fn shipped_closed_loop_settings_are_spec() {
+        for name in ["robot-regular", "robot-irregular"] {
+            assert_eq!(
+                Scenario::load(name).unwrap().closed_loop,
+                ClosedLoopSettings::default(),
+                "{name}"
+            );
+        }
     }
 
     #[test]

@@ -32,6 +32,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
         "table1",
         "table1-polar",
         "table2",
+        "table2-bearing",
         "overtaking",
         "extra",
         "closed-loop",
@@ -82,6 +83,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
         "regular",
         "regular_polar",
         "irregular",
+        "irregular_bearing",
         "overtaking",
         "outcomes",
     ] {
@@ -92,13 +94,19 @@ fn quick_reproduction_writes_every_table_and_figure() {
         "table1.csv",
         "table1_polar.csv",
         "table2.csv",
+        "table2_bearing.csv",
         "closed_loop.csv",
     ] {
         let text = std::fs::read_to_string(out.join(csv)).unwrap();
         assert!(text.lines().count() >= 3, "{csv}");
     }
     // The models load back.
-    for m in ["model_robot-regular.json", "model_robot-irregular.json"] {
+    for m in [
+        "model_robot-regular.json",
+        "model_robot-regular_polar.json",
+        "model_robot-irregular.json",
+        "model_robot-irregular_bearing.json",
+    ] {
         feasible::model::ModelFile::load(out.join(m).to_str().unwrap()).unwrap();
     }
 }
