@@ -39,7 +39,7 @@
 //!   [`Quadratic5::from_scaled_form`]) made no measurable difference, so the
 //!   kernel stays the paper's on raw `z`.
 //!
-//! - **Combine** (`combine` in `[training]`, default `replace`): with `join`
+//! - **Combine** (`combine` in `[training]`; `join` in the shipped file): with `join`
 //!   every surface is kept (one row each, admissible where all `H_k >= 0`).
 //!   Measured on seeds 1–3: iteration rates first below 0.001 at iterations
 //!   7 / 5 / 6 (lowest 0.0006–0.0008),
@@ -53,12 +53,17 @@
 //!   first row asks for
 //!   more braking or turning than the box and the left-edge row allow (one
 //!   shared slack instead of one per row, or `soft_weight` 1e2: the same).
-//!   Hence `replace` stays the default and `join` an option.
+//!   With [`DrivingGains::relax_on_conflict`] (closed loop only: the learned
+//!   rows are relaxed on the steps where they make the QP infeasible, the
+//!   disk, edge and speed rows stay hard) seed 2 passes after 5 such steps
+//!   (0 on seeds 1, 3, 4, 5), so the shipped file uses `join` with it.
 //!
-//! Result (seeds 1–3, ~22 s each): iteration rates 0.0014–0.0016 by iteration
-//! 5–7, tested 0.0010 / 0.0023 / 0.0012 on ~23k admissible states, coverage
-//! 0.63–0.65; the closed loop with the learned row overtakes on every seed.
-//! The target rate below 0.001 is **not** reached: what remains are states
+//! Result with `join` (seeds 1–3, ~22 s each): iteration rates first below
+//! 0.001 at iterations 7 / 5 / 6, tested 0.00104 / 0.00055 / 0.00102 on ~22k
+//! admissible states, coverage 0.60–0.62; the closed loop with the learned
+//! rows overtakes on every seed (1–5). The certified stop (95 % Wilson bound
+//! below 0.001) is not reached within 8 iterations and the test rate sits at
+//! 0.001 on two seeds of three: what remains are states
 //! just behind and beside the other car with clearance under 1.5 m (the disk
 //! row needs more than the 0.2 rad/s turn rate) and states at the back of the
 //! band with `H` slightly positive, where keeping `H >= 0` at 10 m/s closing
@@ -354,6 +359,13 @@ pub struct DrivingGains {
     pub p_h: f64,
     /// Slack weight of the learned row while `H < 0`.
     pub soft_weight: f64,
+    /// Closed loop only (labels keep the hard QP of SPEC §8): when the QP with
+    /// the learned rows whose `H >= 0` hard is infeasible, solve it again with
+    /// every learned row relaxed (default: false). The disk, edge and speed
+    /// rows stay hard, so "infeasible" then means they conflict; the steps
+    /// that needed it are counted in [`OvertakingReport::conflict_steps`].
+    #[serde(default)]
+    pub relax_on_conflict: bool,
 }
 
 /// The other car.
@@ -942,6 +954,10 @@ pub struct DrivingController {
     rows: Vec<(Row, RowKind, bool)>,
     a: Vec<f64>,
     b: Vec<f64>,
+    /// Relax every learned row when the QP with them is infeasible (see
+    /// [`DrivingGains::relax_on_conflict`]; default false, as for labelling).
+    pub relax_on_conflict: bool,
+    relaxed_on_conflict: bool,
 }
 
 impl DrivingController {
@@ -953,7 +969,15 @@ impl DrivingController {
             rows: Vec::with_capacity(12),
             a: Vec::with_capacity(16 * 6),
             b: Vec::with_capacity(16),
+            relax_on_conflict: false,
+            relaxed_on_conflict: false,
         }
+    }
+
+    /// Whether the last [`Self::solve`] relaxed the learned rows because the
+    /// QP with them was infeasible.
+    pub fn relaxed_on_conflict(&self) -> bool {
+        self.relaxed_on_conflict
     }
 
     /// Target lane centre for the ego at `s` with the other car at `o` (lane-change logic).
@@ -1016,6 +1040,29 @@ impl DrivingController {
         learned: &[Quadratic5],
     ) -> Result<DriveOutcome, DrivingError> {
         let h_value = self.build_rows(s, o, learned)?;
+        self.relaxed_on_conflict = false;
+        let outcome = self.solve_built(s, o, h_value)?;
+        let hard_learned = |r: &(Row, RowKind, bool)| r.1 == RowKind::Learned && !r.2;
+        if outcome == DriveOutcome::Infeasible
+            && self.relax_on_conflict
+            && self.rows.iter().any(hard_learned)
+        {
+            for r in self.rows.iter_mut().filter(|r| r.1 == RowKind::Learned) {
+                r.2 = true;
+            }
+            self.relaxed_on_conflict = true;
+            return self.solve_built(s, o, h_value);
+        }
+        Ok(outcome)
+    }
+
+    /// Solves with the rows of the last [`Self::build_rows`].
+    fn solve_built(
+        &mut self,
+        s: &RobotState,
+        o: &ObstacleState,
+        h_value: Option<f64>,
+    ) -> Result<DriveOutcome, DrivingError> {
         let sc = &self.scenario;
         let lim = sc.limits;
         let g = sc.gains;
@@ -1173,6 +1220,9 @@ pub struct OvertakingReport {
     pub final_y: f64,
     /// Steps with the learned row relaxed (`H < 0`).
     pub relaxed_steps: usize,
+    /// Steps whose learned rows were all relaxed because the QP with them was
+    /// infeasible ([`DrivingGains::relax_on_conflict`]).
+    pub conflict_steps: usize,
     /// Minimum speed.
     pub min_speed: f64,
 }
@@ -1190,7 +1240,7 @@ impl OvertakingReport {
     /// A one-line summary.
     pub fn summary(&self) -> String {
         format!(
-            "{}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {}",
+            "{}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {} | relaxed on conflict {}",
             if self.learned {
                 "with learned row"
             } else {
@@ -1206,7 +1256,8 @@ impl OvertakingReport {
             self.final_speed,
             self.final_y,
             self.min_speed,
-            self.relaxed_steps
+            self.relaxed_steps,
+            self.conflict_steps
         )
     }
 }
@@ -1218,6 +1269,7 @@ pub fn simulate_overtaking(
 ) -> Result<(Vec<DriveStep>, OvertakingReport), DrivingError> {
     let motion = scenario.other_motion();
     let mut ctl = DrivingController::new(scenario);
+    ctl.relax_on_conflict = scenario.gains.relax_on_conflict;
     let h: &[Quadratic5] = model.map_or(&[], |m| &m.surfaces);
     let n = (scenario.t_f / scenario.dt).round() as usize;
     let mut s: RobotState = scenario.ego.start;
@@ -1234,6 +1286,7 @@ pub fn simulate_overtaking(
         final_speed: s[3],
         final_y: s[1],
         relaxed_steps: 0,
+        conflict_steps: 0,
         min_speed: s[3],
     };
     for k in 0..=n {
@@ -1265,6 +1318,9 @@ pub fn simulate_overtaking(
             DriveOutcome::Feasible { u, binding, h } => {
                 if h.is_some_and(|v| v < 0.0) {
                     report.relaxed_steps += 1;
+                }
+                if ctl.relaxed_on_conflict() {
+                    report.conflict_steps += 1;
                 }
                 steps.push(DriveStep {
                     t,
@@ -2188,13 +2244,14 @@ mod tests {
     }
 
     #[test]
-    fn combine_parses_and_defaults_to_replace() {
+    fn combine_parses_and_the_shipped_file_joins() {
         let sc = DrivingScenario::load("overtaking").unwrap();
-        assert_eq!(sc.training.combine, Combine::Replace);
-        let text = OVERTAKING_TOML.replace("combine = \"replace\"", "combine = \"join\"");
-        let sc = DrivingScenario::from_toml(&text, "x").unwrap();
         assert_eq!(sc.training.combine, Combine::Join);
-        let text = OVERTAKING_TOML.replace("combine = \"replace\"", "combine = \"both\"");
+        assert!(sc.gains.relax_on_conflict);
+        let text = OVERTAKING_TOML.replace("combine = \"join\"", "combine = \"replace\"");
+        let sc = DrivingScenario::from_toml(&text, "x").unwrap();
+        assert_eq!(sc.training.combine, Combine::Replace);
+        let text = OVERTAKING_TOML.replace("combine = \"join\"", "combine = \"both\"");
         let err = DrivingScenario::from_toml(&text, "x")
             .unwrap_err()
             .to_string();
@@ -2295,6 +2352,40 @@ mod tests {
             ctl.solve(&s, &o, &many).unwrap(),
             DriveOutcome::Feasible { .. }
         ));
+    }
+
+    /// A hard learned row that no control can meet makes the QP infeasible;
+    /// with `relax_on_conflict` it is relaxed on that step only, and the
+    /// controller says so.
+    #[test]
+    fn relax_on_conflict_relaxes_only_a_conflicting_learned_row() {
+        let sc = DrivingScenario::load("overtaking").unwrap();
+        let mut ctl = DrivingController::new(&sc);
+        let o = ObstacleState {
+            p: [60.0, 0.0],
+            v: [16.0, 0.0],
+            a: [0.0, 0.0],
+        };
+        // H = 1.5 - y = 0.5 >= 0 (hard); its row -v sin(theta) + pH H = -0.9 has no
+        // control term at all.
+        let s = [0.0, 1.0, 0.05, 28.0];
+        let hs = [test_surface(1.5)];
+        ctl.relax_on_conflict = false;
+        assert_eq!(ctl.solve(&s, &o, &hs).unwrap(), DriveOutcome::Infeasible);
+        assert!(!ctl.relaxed_on_conflict());
+        ctl.relax_on_conflict = true;
+        assert!(matches!(
+            ctl.solve(&s, &o, &hs).unwrap(),
+            DriveOutcome::Feasible { .. }
+        ));
+        assert!(ctl.relaxed_on_conflict());
+        // Heading straight, the row is met and nothing is relaxed.
+        let straight = [0.0, 1.0, 0.0, 28.0];
+        assert!(matches!(
+            ctl.solve(&straight, &o, &hs).unwrap(),
+            DriveOutcome::Feasible { .. }
+        ));
+        assert!(!ctl.relaxed_on_conflict());
     }
 
     /// Far behind the other car in the free lane the QP is feasible; the rows are met at the optimum.

@@ -1335,7 +1335,15 @@ pub fn map_svg(fig: &MapFigure) -> Result<String, PlotError> {
                         if many { 6.0 } else { 8.0 },
                         color_of(&labels, &p.label),
                     )?;
-                    let unique = fig.paths.iter().filter(|o| o.label == p.label).count() == 1;
+                    // Several runs to one destination would print their labels on
+                    // top of each other; the legend names them instead.
+                    let unique = fig.paths.iter().filter(|o| o.label == p.label).count() == 1
+                        && fig
+                            .paths
+                            .iter()
+                            .filter(|o| o.destination == Some(d))
+                            .count()
+                            == 1;
                     if label_dest && unique {
                         dest_label(root, &f, &p.label, q)?;
                     }
