@@ -11,7 +11,8 @@
 //!
 //! One option changes the heading CLF only: the detour tie-break
 //! ([`ControllerSettings::detour_clearance`], [`detour_heading`]), off by default
-//! and used in the closed loop of `robot-irregular` only, aims the heading CLF at
+//! and in the shipped scenarios (`simulate --detour-clearance`, and the
+//! `detour` rows of `reproduce` on robot-irregular), aims the heading CLF at
 //! the edge of the obstacles' angular shadow when a close disk hides the
 //! destination, which removes the CLF–CBF standstill on a disk's near side that
 //! no barrier row (disk or learned) can remove.
