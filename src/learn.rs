@@ -164,9 +164,18 @@ impl LearnSettings {
     /// SPEC's `eps = 0.001` would end at the 0.0005 surface, above the
     /// paper's in-band test rate of 0.0004, so this table stops at `eps =
     /// 0.0004` (set `eps = 0.001` in `[training.learning]` for SPEC's stop).
+    ///
+    /// At horizon 60 the surfaces are **joined** ([`Combine::Join`]): a
+    /// replacement reshapes the closed loop the labels follow, and seed 2's
+    /// replacement after its 0.0008 surface was worse (0.0051). Joined, the
+    /// loop fell monotonically on every seed and tested at 36/128,834,
+    /// 40/128,281, 24/127,084 (seeds 1–3; 0.00019–0.00031; coverage 0.49
+    /// against 0.51–0.52 replaced); with bearing features at 33/105,777,
+    /// 28/103,246, 22/103,683.
     pub fn table_two() -> Self {
         Self {
             eps: 0.0004,
+            combine: Combine::Join,
             schedule: vec![
                 IterationCounts {
                     rate_samples: 36_000,
