@@ -15,7 +15,11 @@
 //!   samples only) ended with coverage 0.22–0.49 and a non-monotone rate, and
 //!   7/24 closed-loop successes. A state infeasible with fewer rows stays
 //!   infeasible with more (horizon 1), so every earlier negative remains a valid
-//!   training point for the surface that replaces the old one.
+//!   training point for the surface that replaces the old one. At horizon 60
+//!   (robot-irregular, [`LearnSettings::table_two`]) the surfaces are joined
+//!   instead: a replacement reshapes the closed loop the labels follow and was
+//!   worse than its predecessor on one seed of three; joined, every seed tested
+//!   below 0.0004.
 //! - **Top-up sampling**: a class short of the training counts is filled from
 //!   extra batches (the paper's Table I trains on 0.8k and 0.6k samples in
 //!   iterations 2–3, which 10k/60k band samples at rates 0.05/0.006 cannot fill
@@ -75,7 +79,8 @@ pub struct LearnSettings {
     pub test_samples: usize,
     /// Generalization-band samples (default: 20,000).
     pub generalization_samples: usize,
-    /// How hypersurfaces combine (default: replace, see the module doc).
+    /// How hypersurfaces combine (default: replace; join in
+    /// [`Self::table_two`]; see the module doc).
     pub combine: Combine,
     /// SVM parameters (default: the paper's kernel `k1 = 0.9`, `k2 = 0.4`,
     /// `C = 10`, equal class weights on class-balanced sets). `C` is not given
