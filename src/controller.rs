@@ -19,7 +19,8 @@
 //!
 //! "Feasible" is decided by the QP solver with tolerance 1e-9 (SPEC §5); an
 //! infeasible QP is an outcome ([`QpOutcome::Infeasible`]), not an error.
-//! Buffers are allocated once per controller and reused on every step.
+//! Buffers are allocated once per controller and reused on every step (the
+//! detour tie-break, off by default, allocates two small vectors per step).
 
 use thiserror::Error;
 

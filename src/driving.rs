@@ -954,6 +954,10 @@ pub struct DrivingController {
     rows: Vec<(Row, RowKind, bool)>,
     a: Vec<f64>,
     b: Vec<f64>,
+    /// Hessian diagonal and linear term, reused across solves (the labels
+    /// solve millions of these QPs).
+    diagonal: Vec<f64>,
+    linear: Vec<f64>,
     /// Relax every learned row when the QP with them is infeasible (see
     /// [`DrivingGains::relax_on_conflict`]; default false, as for labelling).
     pub relax_on_conflict: bool,
@@ -969,6 +973,8 @@ impl DrivingController {
             rows: Vec::with_capacity(12),
             a: Vec::with_capacity(16 * 6),
             b: Vec::with_capacity(16),
+            diagonal: Vec::with_capacity(6),
+            linear: Vec::with_capacity(6),
             relax_on_conflict: false,
             relaxed_on_conflict: false,
         }
@@ -1072,9 +1078,11 @@ impl DrivingController {
         if n > self.solver.max_vars() || n_rows > self.solver.max_rows() {
             self.solver = QpSolver::new(n.max(6), n_rows.max(16));
         }
-        let mut diag = vec![2.0; n];
-        diag[4..].iter_mut().for_each(|d| *d = 2.0 * g.soft_weight);
-        let linear = vec![0.0; n];
+        self.diagonal.clear();
+        self.diagonal.resize(4, 2.0);
+        self.diagonal.resize(n, 2.0 * g.soft_weight);
+        self.linear.clear();
+        self.linear.resize(n, 0.0);
         self.a.clear();
         self.b.clear();
         // The k-th relaxed row (in row order) uses slack variable 4 + k.
@@ -1152,7 +1160,7 @@ impl DrivingController {
             &mut self.a,
             &mut self.b,
         );
-        let problem = QpProblem::diagonal(&diag, &linear, &self.a, &self.b);
+        let problem = QpProblem::diagonal(&self.diagonal, &self.linear, &self.a, &self.b);
         match self.solver.solve(&problem)? {
             QpStatus::Solved => {
                 let x = self.solver.x();

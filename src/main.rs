@@ -544,31 +544,10 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
         "{}",
         format_table(&r.irregular_bearing.table, &r.irregular_bearing.evaluation)
     );
-    for (scenario, controller) in [
-        ("robot-regular", "plain"),
-        ("robot-regular", "learned"),
-        ("robot-regular", "learned (polar)"),
-        ("robot-irregular", "plain"),
-        ("robot-irregular", "learned"),
-        ("robot-irregular", "learned (bearing)"),
-        ("robot-irregular", "plain, detour"),
-        ("robot-irregular", "learned, detour"),
-    ] {
-        let sel: Vec<_> = r
-            .outcomes
-            .iter()
-            .filter(|o| o.scenario == scenario && o.controller == controller)
-            .collect();
-        let ok = sel
-            .iter()
-            .filter(|o| {
-                o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()
-            })
-            .count();
-        let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
+    for c in feasible::report::summarize(&r.outcomes) {
         println!(
-            "{scenario} {controller}: {ok}/{} runs feasible, clear and arrived; {infeasible} with an infeasible QP",
-            sel.len()
+            "{} {}: {}/{} runs feasible, clear and arrived; {} with an infeasible QP",
+            c.scenario, c.controller, c.succeeded, c.runs, c.infeasible
         );
     }
     println!(

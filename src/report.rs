@@ -688,37 +688,68 @@ fn csv_table(header: &[&str], rows: &[Vec<String>]) -> String {
 }
 
 /// Per controller and scenario: runs, infeasible, collisions, arrived.
-fn outcome_summary(outcomes: &[Outcome]) -> Vec<Vec<String>> {
-    let mut keys: Vec<(String, String)> = Vec::new();
+/// Closed-loop counts of one (scenario, controller) pair over its runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct OutcomeCounts {
+    /// Scenario.
+    pub scenario: String,
+    /// Controller.
+    pub controller: String,
+    /// Runs.
+    pub runs: usize,
+    /// Runs with an infeasible QP.
+    pub infeasible: usize,
+    /// Runs with negative min clearance.
+    pub collisions: usize,
+    /// Runs that arrived.
+    pub arrived: usize,
+    /// Runs feasible, clear and arrived (SPEC §9 closed loop).
+    pub succeeded: usize,
+}
+
+/// [`OutcomeCounts`] per (scenario, controller), in order of first appearance.
+pub fn summarize(outcomes: &[Outcome]) -> Vec<OutcomeCounts> {
+    let mut keys: Vec<(&str, &str)> = Vec::new();
     for o in outcomes {
-        let k = (o.scenario.clone(), o.controller.clone());
+        let k = (o.scenario.as_str(), o.controller.as_str());
         if !keys.contains(&k) {
             keys.push(k);
         }
     }
     keys.iter()
-        .map(|(sc, ctl)| {
+        .map(|&(sc, ctl)| {
             let sel: Vec<&Outcome> = outcomes
                 .iter()
-                .filter(|o| &o.scenario == sc && &o.controller == ctl)
+                .filter(|o| o.scenario == sc && o.controller == ctl)
                 .collect();
-            let infeasible = sel.iter().filter(|o| o.infeasible_at.is_some()).count();
-            let collisions = sel.iter().filter(|o| o.min_clearance < 0.0).count();
-            let arrived = sel.iter().filter(|o| o.arrival_time.is_some()).count();
-            let success = sel
-                .iter()
-                .filter(|o| {
+            let count = |f: &dyn Fn(&Outcome) -> bool| sel.iter().filter(|o| f(o)).count();
+            OutcomeCounts {
+                scenario: sc.to_owned(),
+                controller: ctl.to_owned(),
+                runs: sel.len(),
+                infeasible: count(&|o| o.infeasible_at.is_some()),
+                collisions: count(&|o| o.min_clearance < 0.0),
+                arrived: count(&|o| o.arrival_time.is_some()),
+                succeeded: count(&|o| {
                     o.infeasible_at.is_none() && o.min_clearance >= 0.0 && o.arrival_time.is_some()
-                })
-                .count();
+                }),
+            }
+        })
+        .collect()
+}
+
+fn outcome_summary(outcomes: &[Outcome]) -> Vec<Vec<String>> {
+    summarize(outcomes)
+        .into_iter()
+        .map(|c| {
             vec![
-                sc.clone(),
-                ctl.clone(),
-                sel.len().to_string(),
-                infeasible.to_string(),
-                collisions.to_string(),
-                arrived.to_string(),
-                success.to_string(),
+                c.scenario,
+                c.controller,
+                c.runs.to_string(),
+                c.infeasible.to_string(),
+                c.collisions.to_string(),
+                c.arrived.to_string(),
+                c.succeeded.to_string(),
             ]
         })
         .collect()
