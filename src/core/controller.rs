@@ -13,7 +13,10 @@
 //! - the CLF rows `a . u + c <= delta_k`.
 //!
 //! "Feasible" is the solver's verdict with tolerance 1e-9: some `u` within the
-//! bounds meets every hard row. An infeasible QP is an outcome
+//! bounds meets every hard row. Before the solver, closed forms answer the QPs
+//! that the separable relaxation plus at most one row decides, exactly and only
+//! where the solver's tolerance cannot disagree (`CbfQp::solve_closed_form`).
+//! An infeasible QP is an outcome
 //! ([`QpOutcome::Infeasible`]), never an error, and [`CbfQp::blocking`] names
 //! the rows of the Farkas certificate that prove it. All buffers are
 //! allocated once and reused, so a solve allocates nothing.
@@ -268,11 +271,17 @@ pub struct CbfQp<const M: usize> {
     assembled: bool,
     /// Active set of the previous solve of this sequence (the warm-start hint).
     hint: Vec<usize>,
-    /// The last solve was answered in closed form ([`Self::solve_separable`]).
-    closed_form: bool,
-    /// Its solution `(u, delta, s)` and active rows (ascending).
+    /// The closed-form path that answered the last solve, if one did
+    /// ([`Self::solve_closed_form`]).
+    closed: Option<SolvePath>,
+    /// Its solution `(u, delta)` and active rows (ascending; after an
+    /// infeasible verdict, the rows of its Farkas certificate).
     closed_x: Vec<f64>,
     closed_active: Vec<usize>,
+    /// Hard rows outside the separable relaxation (reused buffer).
+    others: Vec<usize>,
+    /// Breakpoints of the one-row closed form (reused buffer).
+    breakpoints: Vec<f64>,
 }
 
 /// Where the solution of a QP came from (for benchmarks and tests).
@@ -281,6 +290,10 @@ pub enum SolvePath {
     /// The optimum of the separable relaxation (box, single-coordinate rows and
     /// CLF rows) met every other row.
     ClosedForm,
+    /// The optimum of the separable relaxation with one more row, active at
+    /// its multiplier, met every other row; or that row alone could not be
+    /// met (an infeasible verdict).
+    OneRow,
     /// The solver accepted the previous step's active set.
     Warm,
     /// The solver's cold start (Goldfarb–Idnani from the unconstrained minimum).
@@ -308,9 +321,11 @@ impl<const M: usize> CbfQp<M> {
             solved: None,
             assembled: false,
             hint: Vec::with_capacity(vars),
-            closed_form: false,
+            closed: None,
             closed_x: vec![0.0; vars],
             closed_active: Vec::with_capacity(vars),
+            others: Vec::with_capacity(hard_rows),
+            breakpoints: Vec::with_capacity(3 * M),
         }
     }
 
@@ -323,11 +338,11 @@ impl<const M: usize> CbfQp<M> {
 
     /// Which path answered the last solve (`None` before a solve or after an error).
     pub fn solve_path(&self) -> Option<SolvePath> {
-        match self.solved {
-            None => None,
-            Some(_) if self.closed_form => Some(SolvePath::ClosedForm),
-            Some(_) if self.solver.warm_started() => Some(SolvePath::Warm),
-            Some(_) => Some(SolvePath::Cold),
+        match (self.solved, self.closed) {
+            (None, _) => None,
+            (Some(_), Some(path)) => Some(path),
+            (Some(_), None) if self.solver.warm_started() => Some(SolvePath::Warm),
+            (Some(_), None) => Some(SolvePath::Cold),
         }
     }
 
@@ -345,7 +360,7 @@ impl<const M: usize> CbfQp<M> {
         self.relaxed_on_conflict = false;
         self.solved = None;
         self.assembled = false;
-        self.closed_form = false;
+        self.closed = None;
     }
 
     /// Adds the hard row `a . u + c >= 0`.
@@ -443,7 +458,7 @@ impl<const M: usize> CbfQp<M> {
     pub fn deltas(&self) -> &[f64] {
         let k = self.clfs.len();
         match self.solved {
-            Some(QpStatus::Solved) if self.closed_form => &self.closed_x[M..M + k],
+            Some(QpStatus::Solved) if self.closed.is_some() => &self.closed_x[M..M + k],
             Some(QpStatus::Solved) => &self.solver.x()[M..M + k],
             _ => &[],
         }
@@ -454,7 +469,7 @@ impl<const M: usize> CbfQp<M> {
         let offset = self.settings.bounds.rows();
         let n = self.rows.len();
         let active: &[usize] = match self.solved {
-            Some(QpStatus::Solved) if self.closed_form => &self.closed_active,
+            Some(QpStatus::Solved) if self.closed.is_some() => &self.closed_active,
             Some(QpStatus::Solved) => self.solver.active_set(),
             _ => &[],
         };
@@ -470,20 +485,24 @@ impl<const M: usize> CbfQp<M> {
         if self.solved != Some(QpStatus::Infeasible) {
             return Vec::new();
         }
+        let offset = self.settings.bounds.rows();
+        let tag = |i: usize| {
+            if i < offset {
+                Some(RowTag::new("bound", i))
+            } else {
+                self.rows.get(i - offset).map(|r| r.tag)
+            }
+        };
+        if self.closed.is_some() {
+            return self.closed_active.iter().filter_map(|&i| tag(i)).collect();
+        }
         let Some(y) = self.solver.infeasibility_certificate() else {
             return Vec::new();
         };
-        let offset = self.settings.bounds.rows();
         y.iter()
             .enumerate()
             .filter(|(_, v)| **v > 0.0)
-            .filter_map(|(i, _)| {
-                if i < offset {
-                    Some(RowTag::new("bound", i))
-                } else {
-                    self.rows.get(i - offset).map(|r| r.tag)
-                }
-            })
+            .filter_map(|(i, _)| tag(i))
             .collect()
     }
 
@@ -507,13 +526,22 @@ impl<const M: usize> CbfQp<M> {
 
     fn solve_rows(&mut self) -> Result<QpOutcome<M>, ControlError> {
         self.assembled = false;
-        self.closed_form = false;
-        if let Some(u) = self.solve_separable() {
-            self.closed_form = true;
-            self.solved = Some(QpStatus::Solved);
+        self.closed = None;
+        if let Some(answer) = self.solve_closed_form() {
             self.hint.clear();
-            self.hint.extend_from_slice(&self.closed_active);
-            return Ok(QpOutcome::Feasible { u });
+            return Ok(match answer {
+                ClosedAnswer::Optimum { u, path } => {
+                    self.closed = Some(path);
+                    self.solved = Some(QpStatus::Solved);
+                    self.hint.extend_from_slice(&self.closed_active);
+                    QpOutcome::Feasible { u }
+                }
+                ClosedAnswer::Infeasible => {
+                    self.closed = Some(SolvePath::OneRow);
+                    self.solved = Some(QpStatus::Infeasible);
+                    QpOutcome::Infeasible
+                }
+            });
         }
         self.assemble();
         let (n, m) = (self.diagonal.len(), self.b.len());
@@ -539,53 +567,41 @@ impl<const M: usize> CbfQp<M> {
         })
     }
 
-    /// The optimum in closed form when no row outside the separable
-    /// relaxation binds (`docs/method.md`, section 5).
-    ///
-    /// The relaxation keeps the box, every hard row on a single control
-    /// `u_j` (a bound on it, such as the speed CBFs) and the CLF rows, each on
-    /// at most one control, no two on the same one. It then splits into one
-    /// problem per control, `min w (u - r)² + p0 max(0, a u + c)²` over
-    /// `lo <= u <= hi`, convex in `u`, whose minimiser is the unconstrained
-    /// one, `u = r` if `a r + c <= 0` else `(w r - p0 a c) / (w + p0 a²)`,
-    /// clamped to `[lo, hi]`, with `delta = max(0, a u + c)`. When every other
-    /// hard row holds there (`a . u + c >= 0`, no tolerance; a relaxed row
-    /// with a zero slack), that point is feasible for the full QP and optimal
-    /// for a relaxation of it, hence its unique optimum. Returns `None`
-    /// (leaving the QP to the solver, which also reports every input error)
-    /// otherwise: another row violated, an empty interval, a non-finite
-    /// number, a non-positive weight, a polytope of bounds, or rows that do
-    /// not separate.
-    fn solve_separable(&mut self) -> Option<[f64; M]> {
+    /// The separable relaxation of the pushed rows, with the hard rows outside
+    /// it listed in `others`; `None` when the rows do not separate (a polytope
+    /// of bounds, two CLF rows on one control or one CLF row on two, a
+    /// non-finite number, a non-positive weight, an empty interval).
+    fn separable(&mut self) -> Option<Separable<M>> {
         let s = &self.settings;
-        let k = self.clfs.len();
         let p0 = s.delta_weight;
-        let mut lo = [f64::NEG_INFINITY; M];
-        let mut hi = [f64::INFINITY; M];
-        // Row index (QP order) of the bound each interval end comes from.
-        let mut lo_src = [usize::MAX; M];
-        let mut hi_src = [usize::MAX; M];
+        if !(p0 > 0.0 && p0.is_finite()) {
+            return None;
+        }
+        let mut sep = Separable {
+            lo: [f64::NEG_INFINITY; M],
+            hi: [f64::INFINITY; M],
+            lo_src: [usize::MAX; M],
+            hi_src: [usize::MAX; M],
+            weight: s.control_weight,
+            reference: self.reference.unwrap_or([0.0; M]),
+            clf: [None; M],
+            p0,
+        };
         let n_bounds = match &s.bounds {
-            InputBounds::Box { lo: l, hi: h } => {
-                lo = *l;
-                hi = *h;
-                lo_src = std::array::from_fn(|j| 2 * j);
-                hi_src = std::array::from_fn(|j| 2 * j + 1);
+            InputBounds::Box { lo, hi } => {
+                sep.lo = *lo;
+                sep.hi = *hi;
+                sep.lo_src = std::array::from_fn(|j| 2 * j);
+                sep.hi_src = std::array::from_fn(|j| 2 * j + 1);
                 2 * M
             }
             InputBounds::Unbounded => 0,
             InputBounds::Polytope { .. } => return None,
         };
-        if !(p0 > 0.0 && p0.is_finite()) {
-            return None;
-        }
         // Hard rows on one control tighten its interval; the others are
-        // checked after (the first 64 marked in `others`, any later one
-        // found again by the same test).
-        let mut n_soft = 0;
-        let mut others = 0u64;
+        // checked at the relaxation's optimum.
+        self.others.clear();
         for (i, r) in self.rows.iter().enumerate() {
-            n_soft += usize::from(r.soft);
             let mut nonzero = M;
             let mut count = 0;
             for (j, &aj) in r.row.a.iter().enumerate() {
@@ -595,9 +611,7 @@ impl<const M: usize> CbfQp<M> {
                 }
             }
             if count != 1 || r.soft {
-                if i < 64 {
-                    others |= 1 << i;
-                }
+                self.others.push(i);
                 continue;
             }
             let (aj, c) = (r.row.a[nonzero], r.row.c);
@@ -607,26 +621,23 @@ impl<const M: usize> CbfQp<M> {
             // aj u + c >= 0.
             let bound = -c / aj;
             if aj > 0.0 {
-                if bound > lo[nonzero] {
-                    lo[nonzero] = bound;
-                    lo_src[nonzero] = n_bounds + i;
+                if bound > sep.lo[nonzero] {
+                    sep.lo[nonzero] = bound;
+                    sep.lo_src[nonzero] = n_bounds + i;
                 }
-            } else if bound < hi[nonzero] {
-                hi[nonzero] = bound;
-                hi_src[nonzero] = n_bounds + i;
+            } else if bound < sep.hi[nonzero] {
+                sep.hi[nonzero] = bound;
+                sep.hi_src[nonzero] = n_bounds + i;
             }
         }
-        let n = M + k + n_soft;
-        // The CLF row of each control.
-        let mut clf_of = [usize::MAX; M];
-        for (kk, clf) in self.clfs.iter().enumerate() {
+        for clf in &self.clfs {
             let mut count = 0;
             for (j, &aj) in clf.a.iter().enumerate() {
                 if aj != 0.0 {
-                    if clf_of[j] != usize::MAX || !aj.is_finite() {
+                    if sep.clf[j].is_some() || !aj.is_finite() {
                         return None;
                     }
-                    clf_of[j] = kk;
+                    sep.clf[j] = Some((aj, clf.c));
                     count += 1;
                 }
             }
@@ -634,77 +645,136 @@ impl<const M: usize> CbfQp<M> {
                 return None;
             }
         }
-        let x = &mut self.closed_x;
-        if x.len() < n {
-            x.resize(n, 0.0);
-        }
-        x[..n].fill(0.0);
-        let active = &mut self.closed_active;
-        active.clear();
-        let mut u = [0.0; M];
         for j in 0..M {
-            let w = s.control_weight[j];
-            let r = self.reference.map_or(0.0, |r| r[j]);
-            if !(w > 0.0 && w.is_finite() && r.is_finite() && lo[j] <= hi[j]) {
+            let (w, r) = (sep.weight[j], sep.reference[j]);
+            if !(w > 0.0 && w.is_finite() && r.is_finite() && sep.lo[j] <= sep.hi[j]) {
                 return None;
             }
-            let free = match clf_of[j] {
-                usize::MAX => r,
-                kk => {
-                    let (a, c) = (self.clfs[kk].a[j], self.clfs[kk].c);
-                    if a * r + c > 0.0 {
-                        (w * r - p0 * a * c) / (w + p0 * a * a)
-                    } else {
-                        r
-                    }
-                }
-            };
-            u[j] = if free < lo[j] {
-                active.push(lo_src[j]);
-                lo[j]
-            } else if free > hi[j] {
-                active.push(hi_src[j]);
-                hi[j]
-            } else {
-                free
-            };
+        }
+        Some(sep)
+    }
+
+    /// The QP's answer in closed form, when the separable relaxation (box,
+    /// single-control rows, CLF rows) plus at most one other row decides it
+    /// (`docs/method.md`, section 5); `None` leaves the QP to the solver.
+    ///
+    /// 1. The relaxation splits into one problem per control,
+    ///    `min w (u - r)² + p0 max(0, a u + c)²` over `lo <= u <= hi`
+    ///    ([`Separable::minimiser`] at `t = 0`). When every other hard row
+    ///    holds there (no tolerance), that point is feasible for the QP and
+    ///    optimal for a relaxation of it, hence its unique optimum.
+    /// 2. Otherwise, without relaxed rows, each violated row `α . u + γ >= 0`
+    ///    in turn: if no `u` in the intervals meets it (by a margin of `1e-6`
+    ///    of its scale, so that the solver's tolerance cannot disagree), the
+    ///    QP is infeasible. Else the optimum of the relaxation with that row
+    ///    has it active with a multiplier `λ > 0` where
+    ///    `g(λ) = α . u(λ) + γ = 0`, `u_j(λ)` the minimiser with `t = λ α_j`;
+    ///    `g` is continuous, non-decreasing and piecewise linear, so `λ` is
+    ///    found exactly between two of its at most `3 M` breakpoints. When
+    ///    every other hard row holds at that point, it is the QP's optimum
+    ///    (KKT of a relaxation, feasible for the QP).
+    fn solve_closed_form(&mut self) -> Option<ClosedAnswer<M>> {
+        let sep = self.separable()?;
+        self.closed_active.clear();
+        let mut u = [0.0; M];
+        let mut rests_on = [None; M];
+        for j in 0..M {
+            (u[j], rests_on[j]) = sep.minimiser(j, 0.0);
             if !u[j].is_finite() {
                 return None;
             }
         }
-        // Every other hard row must hold exactly.
-        let (marked, rest) = self.rows.split_at(self.rows.len().min(64));
-        while others != 0 {
-            let i = others.trailing_zeros() as usize;
-            others &= others - 1;
+        let holds_others = |rows: &[HardRow<M>], others: &[usize], u: &[f64; M], skip: usize| {
             // `false` for NaN.
-            let holds = marked[i].row.value(&u) >= 0.0;
-            if !holds {
-                return None;
-            }
+            others
+                .iter()
+                .all(|&i| i == skip || rows[i].row.value(u) >= 0.0)
+        };
+        if holds_others(&self.rows, &self.others, &u, usize::MAX) {
+            self.finish_closed_form(&u, &rests_on, None);
+            return Some(ClosedAnswer::Optimum {
+                u,
+                path: SolvePath::ClosedForm,
+            });
         }
-        for r in rest {
-            let nonzero = r.row.a.iter().filter(|v| **v != 0.0).count();
-            if nonzero == 1 && !r.soft {
+        if self.rows.iter().any(|r| r.soft) {
+            return None;
+        }
+        let n_bounds = self.settings.bounds.rows();
+        for k in 0..self.others.len() {
+            let i = self.others[k];
+            let row = self.rows[i].row;
+            if row.value(&u) >= 0.0 {
                 continue;
             }
-            // `false` for NaN.
-            let holds = r.row.value(&u) >= 0.0;
-            if !holds {
-                return None;
+            match sep.with_row(&row, &mut self.breakpoints) {
+                WithRow::Undecided => return None,
+                WithRow::Empty => {
+                    // Farkas: the row plus, for each control it uses, the
+                    // interval end that maximises `α_j u_j`.
+                    self.closed_active.clear();
+                    self.closed_active.push(n_bounds + i);
+                    for (j, &alpha) in row.a.iter().enumerate() {
+                        if alpha > 0.0 {
+                            self.closed_active.push(sep.hi_src[j]);
+                        } else if alpha < 0.0 {
+                            self.closed_active.push(sep.lo_src[j]);
+                        }
+                    }
+                    self.closed_active.sort_unstable();
+                    return Some(ClosedAnswer::Infeasible);
+                }
+                WithRow::Optimum { u: u1, rests_on } => {
+                    if holds_others(&self.rows, &self.others, &u1, i) {
+                        self.finish_closed_form(&u1, &rests_on, Some(n_bounds + i));
+                        return Some(ClosedAnswer::Optimum {
+                            u: u1,
+                            path: SolvePath::OneRow,
+                        });
+                    }
+                }
             }
         }
-        let n_rows = n_bounds + self.rows.len();
+        None
+    }
+
+    /// Records a closed-form optimum `u`: its relaxations `delta` in
+    /// `closed_x` and its active rows (ascending) in `closed_active`.
+    fn finish_closed_form(
+        &mut self,
+        u: &[f64; M],
+        rests_on: &[Option<usize>; M],
+        row: Option<usize>,
+    ) {
+        let k = self.clfs.len();
+        let x = &mut self.closed_x;
+        if x.len() < M + k {
+            x.resize(M + k, 0.0);
+        }
+        x[..M].copy_from_slice(u);
+        let active = &mut self.closed_active;
+        active.clear();
+        // The interval ends and the row, in ascending order (insertion: at
+        // most M + 1 of them) ...
+        for i in rests_on.iter().flatten().copied().chain(row) {
+            active.push(i);
+            let mut p = active.len() - 1;
+            while p > 0 && active[p - 1] > active[p] {
+                active.swap(p - 1, p);
+                p -= 1;
+            }
+        }
+        // ... then the active CLF rows, which come after every hard row.
+        let n_rows = self.settings.bounds.rows() + self.rows.len();
         for (kk, clf) in self.clfs.iter().enumerate() {
-            let v = clf.a.iter().zip(&u).map(|(a, u)| a * u).sum::<f64>() + clf.c;
-            if v > 0.0 {
-                x[M + kk] = v;
+            let v = clf.a.iter().zip(u).map(|(a, u)| a * u).sum::<f64>() + clf.c;
+            x[M + kk] = if v > 0.0 {
                 active.push(n_rows + kk);
-            }
+                v
+            } else {
+                0.0
+            };
         }
-        x[..M].copy_from_slice(&u);
-        active.sort_unstable();
-        Some(u)
     }
 
     /// Writes the QP of the pushed rows into `diagonal`, `linear`, `a`, `b`.
@@ -785,6 +855,184 @@ impl<const M: usize> CbfQp<M> {
     }
 }
 
+/// A closed-form answer of [`CbfQp::solve_closed_form`].
+enum ClosedAnswer<const M: usize> {
+    /// The QP's optimum control and the path that found it.
+    Optimum { u: [f64; M], path: SolvePath },
+    /// No control in the intervals meets one of the rows.
+    Infeasible,
+}
+
+/// What the separable relaxation plus one row `α . u + γ >= 0` gives.
+enum WithRow<const M: usize> {
+    /// The row cannot be met within the intervals.
+    Empty,
+    /// Too close to call within the solver's tolerance, or not finite.
+    Undecided,
+    /// The relaxation's optimum with the row, and the interval ends it rests on.
+    Optimum {
+        u: [f64; M],
+        rests_on: [Option<usize>; M],
+    },
+}
+
+/// The separable relaxation of a CBF–CLF–QP: per control `u_j` its interval
+/// `[lo_j, hi_j]` (box and single-control hard rows), its weight and
+/// reference, and its CLF row `a u_j + c <= delta`, if any.
+#[derive(Clone, Copy, Debug)]
+struct Separable<const M: usize> {
+    lo: [f64; M],
+    hi: [f64; M],
+    /// QP row index of the bound each interval end comes from.
+    lo_src: [usize; M],
+    hi_src: [usize; M],
+    weight: [f64; M],
+    reference: [f64; M],
+    /// `(a, c)` of the control's CLF row.
+    clf: [Option<(f64, f64)>; M],
+    /// Weight of every CLF relaxation.
+    p0: f64,
+}
+
+impl<const M: usize> Separable<M> {
+    /// The minimiser of `w (u - r)² + p0 max(0, a u + c)² - t u` over
+    /// `[lo, hi]` for control `j`, and the bound row it rests on. Without a
+    /// bound it solves `φ(u) = t` for the strictly increasing
+    /// `φ(u) = 2 w (u - r) + 2 p0 a max(0, a u + c)`, on the piece where the
+    /// CLF row is slack if its root lies there, else on the other.
+    fn minimiser(&self, j: usize, t: f64) -> (f64, Option<usize>) {
+        let (w, r) = (self.weight[j], self.reference[j]);
+        // `t == 0` keeps `r` itself (and its sign of zero).
+        let slack = if t == 0.0 { r } else { r + t / (2.0 * w) };
+        let free = match self.clf[j] {
+            Some((a, c)) if a * slack + c > 0.0 => {
+                (w * r - self.p0 * a * c + 0.5 * t) / (w + self.p0 * a * a)
+            }
+            _ => slack,
+        };
+        if free < self.lo[j] {
+            (self.lo[j], Some(self.lo_src[j]))
+        } else if free > self.hi[j] {
+            (self.hi[j], Some(self.hi_src[j]))
+        } else {
+            (free, None)
+        }
+    }
+
+    /// `φ(u)` of control `j` (see [`Self::minimiser`]).
+    fn slope(&self, j: usize, u: f64) -> f64 {
+        let (w, r) = (self.weight[j], self.reference[j]);
+        let clf = self.clf[j].map_or(0.0, |(a, c)| 2.0 * self.p0 * a * (a * u + c).max(0.0));
+        2.0 * w * (u - r) + clf
+    }
+
+    /// `u(λ)` with `t_j = λ α_j`, and `g(λ) = α . u(λ) + γ`.
+    fn at(&self, row: &Row<M>, lambda: f64) -> ([f64; M], [Option<usize>; M], f64) {
+        let mut u = [0.0; M];
+        let mut rests_on = [None; M];
+        for j in 0..M {
+            (u[j], rests_on[j]) = self.minimiser(j, lambda * row.a[j]);
+        }
+        (u, rests_on, row.value(&u))
+    }
+
+    /// The relaxation's optimum with the one extra row `α . u + γ >= 0`,
+    /// violated at its optimum without it (`λ = 0`). `breakpoints` is a
+    /// reusable buffer.
+    fn with_row(&self, row: &Row<M>, breakpoints: &mut Vec<f64>) -> WithRow<M> {
+        if !row.is_finite() {
+            return WithRow::Undecided;
+        }
+        // The row's largest value over the intervals, and its scale.
+        let (mut best, mut scale) = (row.c, row.c.abs());
+        for (j, &alpha) in row.a.iter().enumerate() {
+            let end = if alpha > 0.0 {
+                self.hi[j]
+            } else if alpha < 0.0 {
+                self.lo[j]
+            } else {
+                continue;
+            };
+            best += alpha * end;
+            scale += alpha.abs() * end.abs().max(1.0);
+        }
+        if best.is_nan() {
+            return WithRow::Undecided;
+        }
+        const MARGIN: f64 = 1e-6;
+        if best < -MARGIN * scale {
+            return WithRow::Empty;
+        }
+        if best <= MARGIN * scale {
+            return WithRow::Undecided;
+        }
+        // λ where some `u_j` reaches an interval end or its CLF kink.
+        breakpoints.clear();
+        for (j, &alpha) in row.a.iter().enumerate() {
+            if alpha == 0.0 {
+                continue;
+            }
+            let kink = self.clf[j].and_then(|(a, c)| (a != 0.0).then(|| -c / a));
+            for u in [Some(self.lo[j]), Some(self.hi[j]), kink]
+                .into_iter()
+                .flatten()
+            {
+                let lambda = self.slope(j, u) / alpha;
+                if lambda > 0.0 && lambda.is_finite() {
+                    breakpoints.push(lambda);
+                }
+            }
+        }
+        breakpoints.sort_unstable_by(f64::total_cmp);
+        // The piece [λa, λb] where g crosses 0 (g(0) < 0), by bisection over
+        // the breakpoints and a point beyond them; g is linear on it.
+        let far = 2.0 * breakpoints.last().copied().unwrap_or(0.0) + 1.0;
+        let g = |lambda: f64| self.at(row, lambda).2;
+        let g_far = g(far);
+        let (lambda_a, g_a, lambda_b, g_b) = if g_far >= 0.0 {
+            // The first breakpoint with g >= 0 (or `far`).
+            let (mut lo, mut hi) = (0, breakpoints.len());
+            let mut g_hi = g_far;
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                let g_mid = g(breakpoints[mid]);
+                if g_mid >= 0.0 {
+                    (hi, g_hi) = (mid, g_mid);
+                } else {
+                    lo = mid + 1;
+                }
+            }
+            let lambda_b = breakpoints.get(hi).copied().unwrap_or(far);
+            let lambda_a = if hi == 0 { 0.0 } else { breakpoints[hi - 1] };
+            (lambda_a, g(lambda_a), lambda_b, g_hi)
+        } else {
+            // Beyond the last breakpoint g is linear: extend it if it rises.
+            let last = breakpoints.last().copied().unwrap_or(0.0);
+            let g_last = g(last);
+            let rises = g_far > g_last;
+            if !rises {
+                // `g` stays below 0 although the row can be met: rounding.
+                return WithRow::Undecided;
+            }
+            (last, g_last, far, g_far)
+        };
+        let lambda = lambda_a + (0.0 - g_a) * (lambda_b - lambda_a) / (g_b - g_a);
+        let (u, rests_on, g) = self.at(row, lambda);
+        // Rounding may leave the row a hair short of active.
+        let size = row.c.abs()
+            + row
+                .a
+                .iter()
+                .zip(&u)
+                .map(|(a, u)| (a * u).abs())
+                .sum::<f64>();
+        if !(g >= -1e-12 * size && g_a < 0.0 && u.iter().all(|v| v.is_finite())) {
+            return WithRow::Undecided;
+        }
+        WithRow::Optimum { u, rests_on }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -794,8 +1042,9 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(20_000))]
         /// Robot-like QPs (box, speed rows, up to three dense rows, one of them
         /// perhaps relaxed, two CLF rows, a reference): whichever path answers
-        /// (closed form, warm start from the previous QP, cold start), the
-        /// verdict is the cold solver's and the optimum agrees to 1e-9.
+        /// (closed form, one-row closed form, warm start from the previous QP,
+        /// cold start), the verdict is the cold solver's, an infeasible one
+        /// names its blocking rows, and the optimum agrees to 1e-9.
         #[test]
         fn every_path_matches_the_cold_solver(
             v in 0.0..2.0f64,
@@ -841,12 +1090,97 @@ mod tests {
                         }
                     }
                     QpOutcome::Infeasible => {
-                        prop_assert_eq!(path, SolvePath::Cold);
+                        prop_assert!(matches!(path, SolvePath::Cold | SolvePath::OneRow), "{:?}", path);
                         prop_assert_eq!(status, QpStatus::Infeasible);
+                        prop_assert!(!q.blocking().is_empty());
                     }
                 }
             }
         }
+    }
+
+    /// On 20,000 robot-like QPs (seed 3) both one-row answers occur; each
+    /// optimum is the cold solver's to 1e-9 and each infeasible verdict
+    /// carries a valid Farkas certificate of the assembled QP:
+    /// `y >= 0`, `Aᵀ y = 0`, `bᵀ y > 0`, with `y = 1` on the row and
+    /// `|α_j|` (over the bound's coefficient) on the interval ends.
+    #[test]
+    fn one_row_answers_match_the_solver_and_certify_infeasibility() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut cold = QpSolver::new(8, 16);
+        let (mut optima, mut verdicts) = (0, 0);
+        for _ in 0..20_000 {
+            let mut q = qp();
+            let v: f64 = rng.random_range(0.0..2.0);
+            q.push_hard(
+                Row {
+                    a: [0.0, 1.0],
+                    c: v,
+                },
+                RowTag::new("speed", 0),
+            );
+            for i in 0..rng.random_range(1..3) {
+                let a = [rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)];
+                let row = Row {
+                    a,
+                    c: rng.random_range(-2.0..1.0),
+                };
+                q.push_hard(row, RowTag::new("disk", i));
+            }
+            let (e, ev): (f64, f64) = (rng.random_range(-3.0..3.0), rng.random_range(-2.0..2.0));
+            q.push_clf(ClfRow {
+                a: [2.0 * e, 0.0],
+                c: 10.0 * e * e,
+            });
+            q.push_clf(ClfRow {
+                a: [0.0, 2.0 * ev],
+                c: 10.0 * ev * ev,
+            });
+            let out = q.solve().unwrap();
+            if q.solve_path() != Some(SolvePath::OneRow) {
+                continue;
+            }
+            let certificate = q.closed_active.clone();
+            let (d, l, a, b) = q.last_problem();
+            let n = d.len();
+            let status = cold.solve(&QpProblem::diagonal(d, l, a, b)).unwrap();
+            match out {
+                QpOutcome::Feasible { u } => {
+                    optima += 1;
+                    assert_eq!(status, QpStatus::Solved);
+                    assert!((u[0] - cold.x()[0]).abs() < 1e-9 && (u[1] - cold.x()[1]).abs() < 1e-9);
+                }
+                QpOutcome::Infeasible => {
+                    verdicts += 1;
+                    assert_eq!(status, QpStatus::Infeasible);
+                    // The interval ends act on one control each; the row does not.
+                    let on_one =
+                        |i: usize| a[i * n..i * n + 2].iter().filter(|v| **v != 0.0).count() == 1;
+                    let (ends, dense): (Vec<usize>, Vec<usize>) =
+                        certificate.iter().partition(|&&i| on_one(i));
+                    assert_eq!(dense.len(), 1, "{certificate:?}");
+                    let row = &a[dense[0] * n..dense[0] * n + n];
+                    let mut y = vec![0.0; b.len()];
+                    y[dense[0]] = 1.0;
+                    for &i in &ends {
+                        let j = (0..2).find(|&j| a[i * n + j] != 0.0).unwrap();
+                        y[i] = -row[j] / a[i * n + j];
+                        assert!(y[i] > 0.0);
+                    }
+                    for col in 0..n {
+                        let s: f64 = (0..b.len()).map(|i| y[i] * a[i * n + col]).sum();
+                        assert!(s.abs() < 1e-12, "column {col}: {s}");
+                    }
+                    let by: f64 = y.iter().zip(b).map(|(y, b)| y * b).sum();
+                    assert!(by > 0.0, "{by}");
+                }
+            }
+        }
+        assert!(
+            optima > 1_000 && verdicts > 500,
+            "{optima} optima, {verdicts} verdicts"
+        );
     }
 
     /// The closed form answers when no dense row binds, and reports the
@@ -880,28 +1214,64 @@ mod tests {
         assert_eq!(u, [0.0, -0.3]);
         assert_eq!(q.binding().collect::<Vec<_>>(), [RowTag::new("speed", 0)]);
         assert!((q.deltas()[0] - 9.4).abs() < 1e-15);
-        // A dense row that the relaxed optimum violates: the solver decides.
-        let push_disk = |q: &mut CbfQp<2>, c: f64| {
+        // A dense row that the relaxed optimum violates: active at its
+        // multiplier. min u1² + u2² + d² s.t. d >= 2 u2 + 10, u1 + u2 >= 0.1:
+        // u1 = λ/2 clamps at 0.2 (λ = 0.4), u2 = (λ - 40)/10 leaves -0.5 at
+        // λ = 35 and meets the row at λ = 39: u = (0.2, -0.1).
+        let disk = |c: f64| Row { a: [1.0, 1.0], c };
+        let push = |q: &mut CbfQp<2>, rows: &[Row<2>]| {
             q.clear();
-            q.push_hard(Row { a: [1.0, 1.0], c }, RowTag::new("disk", 0));
+            for (i, r) in rows.iter().enumerate() {
+                q.push_hard(*r, RowTag::new("disk", i));
+            }
             q.push_clf(ClfRow {
                 a: [0.0, 2.0],
                 c: 10.0,
             });
         };
-        push_disk(&mut q, -0.1);
+        push(&mut q, &[disk(-0.1)]);
         let QpOutcome::Feasible { u } = q.solve().unwrap() else {
             panic!("feasible")
         };
-        assert_ne!(q.solve_path(), Some(SolvePath::ClosedForm));
-        assert!(u[0] + u[1] >= 0.1 - 1e-12, "{u:?}");
+        assert_eq!(q.solve_path(), Some(SolvePath::OneRow));
+        assert!(
+            (u[0] - 0.2).abs() < 1e-15 && (u[1] + 0.1).abs() < 1e-15,
+            "{u:?}"
+        );
+        assert!((q.deltas()[0] - 9.8).abs() < 1e-14);
         assert_eq!(q.binding().collect::<Vec<_>>(), [RowTag::new("disk", 0)]);
-        // The same QP again starts warm from that active set, unless reset.
-        push_disk(&mut q, -0.11);
+        // That row alone out of reach (u1 + u2 <= 0.7 on the box): infeasible,
+        // certified by the row and the two upper bounds.
+        push(&mut q, &[disk(-0.8)]);
+        assert_eq!(q.solve().unwrap(), QpOutcome::Infeasible);
+        assert_eq!(q.solve_path(), Some(SolvePath::OneRow));
+        assert_eq!(
+            q.blocking(),
+            [
+                RowTag::new("bound", 1),
+                RowTag::new("bound", 3),
+                RowTag::new("disk", 0)
+            ]
+        );
+        // Two rows, each violated at the other's one-row optimum ((0.2, -0.1)
+        // and (-0.2, -0.45)): the solver decides, warm from the last active
+        // set, unless reset.
+        let both = |c: f64| [disk(-0.1), Row { a: [-1.0, 1.0], c }];
+        push(&mut q, &both(0.25));
+        let QpOutcome::Feasible { u } = q.solve().unwrap() else {
+            panic!("feasible")
+        };
+        assert_eq!(q.solve_path(), Some(SolvePath::Cold));
+        assert!(
+            u[0] + u[1] >= 0.1 - 1e-12 && u[1] - u[0] >= -0.25 - 1e-12,
+            "{u:?}"
+        );
+        assert_eq!(q.binding().count(), 2);
+        push(&mut q, &both(0.24));
         q.solve().unwrap();
         assert_eq!(q.solve_path(), Some(SolvePath::Warm));
         q.reset_warm_start();
-        push_disk(&mut q, -0.11);
+        push(&mut q, &both(0.24));
         q.solve().unwrap();
         assert_eq!(q.solve_path(), Some(SolvePath::Cold));
     }
