@@ -278,6 +278,8 @@ pub struct CbfQp<const M: usize> {
     /// infeasible verdict, the rows of its Farkas certificate).
     closed_x: Vec<f64>,
     closed_active: Vec<usize>,
+    /// What the settings fix of the separable relaxation ([`Separable::base`]).
+    separable_base: Option<Separable<M>>,
     /// Hard rows outside the separable relaxation (reused buffer).
     others: Vec<usize>,
     /// Breakpoints of the one-row closed form (reused buffer).
@@ -307,6 +309,7 @@ impl<const M: usize> CbfQp<M> {
         let rows = settings.bounds.rows() + hard_rows + clf_rows;
         let vars = M + clf_rows + hard_rows;
         Self {
+            separable_base: Separable::base(&settings),
             settings,
             solver: QpSolver::new(vars, rows),
             rows: Vec::with_capacity(hard_rows),
@@ -572,32 +575,9 @@ impl<const M: usize> CbfQp<M> {
     /// of bounds, two CLF rows on one control or one CLF row on two, a
     /// non-finite number, a non-positive weight, an empty interval).
     fn separable(&mut self) -> Option<Separable<M>> {
-        let s = &self.settings;
-        let p0 = s.delta_weight;
-        if !(p0 > 0.0 && p0.is_finite()) {
-            return None;
-        }
-        let mut sep = Separable {
-            lo: [f64::NEG_INFINITY; M],
-            hi: [f64::INFINITY; M],
-            lo_src: [usize::MAX; M],
-            hi_src: [usize::MAX; M],
-            weight: s.control_weight,
-            reference: self.reference.unwrap_or([0.0; M]),
-            clf: [None; M],
-            p0,
-        };
-        let n_bounds = match &s.bounds {
-            InputBounds::Box { lo, hi } => {
-                sep.lo = *lo;
-                sep.hi = *hi;
-                sep.lo_src = std::array::from_fn(|j| 2 * j);
-                sep.hi_src = std::array::from_fn(|j| 2 * j + 1);
-                2 * M
-            }
-            InputBounds::Unbounded => 0,
-            InputBounds::Polytope { .. } => return None,
-        };
+        let mut sep = self.separable_base?;
+        sep.reference = self.reference.unwrap_or([0.0; M]);
+        let n_bounds = self.settings.bounds.rows();
         // Hard rows on one control tighten its interval; the others are
         // checked at the relaxation's optimum.
         self.others.clear();
@@ -646,8 +626,7 @@ impl<const M: usize> CbfQp<M> {
             }
         }
         for j in 0..M {
-            let (w, r) = (sep.weight[j], sep.reference[j]);
-            if !(w > 0.0 && w.is_finite() && r.is_finite() && sep.lo[j] <= sep.hi[j]) {
+            if !(sep.reference[j].is_finite() && sep.lo[j] <= sep.hi[j]) {
                 return None;
             }
         }
@@ -660,7 +639,7 @@ impl<const M: usize> CbfQp<M> {
     ///
     /// 1. The relaxation splits into one problem per control,
     ///    `min w (u - r)² + p0 max(0, a u + c)²` over `lo <= u <= hi`
-    ///    ([`Separable::minimiser`] at `t = 0`). When every other hard row
+    ///    ([`Separable::minimiser`]). When every other hard row
     ///    holds there (no tolerance), that point is feasible for the QP and
     ///    optimal for a relaxation of it, hence its unique optimum.
     /// 2. Otherwise, without relaxed rows, each violated row `α . u + γ >= 0`
@@ -668,7 +647,8 @@ impl<const M: usize> CbfQp<M> {
     ///    of its scale, so that the solver's tolerance cannot disagree), the
     ///    QP is infeasible. Else the optimum of the relaxation with that row
     ///    has it active with a multiplier `λ > 0` where
-    ///    `g(λ) = α . u(λ) + γ = 0`, `u_j(λ)` the minimiser with `t = λ α_j`;
+    ///    `g(λ) = α . u(λ) + γ = 0`, `u(λ)` the relaxation's minimiser with
+    ///    the added cost `-λ (α . u)` ([`LambdaPath`]);
     ///    `g` is continuous, non-decreasing and piecewise linear, so `λ` is
     ///    found exactly between two of its at most `3 M` breakpoints. When
     ///    every other hard row holds at that point, it is the QP's optimum
@@ -679,7 +659,7 @@ impl<const M: usize> CbfQp<M> {
         let mut u = [0.0; M];
         let mut rests_on = [None; M];
         for j in 0..M {
-            (u[j], rests_on[j]) = sep.minimiser(j, 0.0);
+            (u[j], rests_on[j]) = sep.minimiser(j);
             if !u[j].is_finite() {
                 return None;
             }
@@ -895,21 +875,67 @@ struct Separable<const M: usize> {
 }
 
 impl<const M: usize> Separable<M> {
-    /// The minimiser of `w (u - r)² + p0 max(0, a u + c)² - t u` over
-    /// `[lo, hi]` for control `j`, and the bound row it rests on. Without a
-    /// bound it solves `φ(u) = t` for the strictly increasing
-    /// `φ(u) = 2 w (u - r) + 2 p0 a max(0, a u + c)`, on the piece where the
-    /// CLF row is slack if its root lies there, else on the other.
-    fn minimiser(&self, j: usize, t: f64) -> (f64, Option<usize>) {
-        let (w, r) = (self.weight[j], self.reference[j]);
-        // `t == 0` keeps `r` itself (and its sign of zero).
-        let slack = if t == 0.0 { r } else { r + t / (2.0 * w) };
-        let free = match self.clf[j] {
-            Some((a, c)) if a * slack + c > 0.0 => {
-                (w * r - self.p0 * a * c + 0.5 * t) / (w + self.p0 * a * a)
-            }
-            _ => slack,
+    /// The part of the relaxation the settings fix: the box, the weights,
+    /// `p0`; `None` when they do not separate (a polytope of bounds) or a
+    /// weight is not positive and finite. Without bounds the box is all of
+    /// `R^M`, with no rows behind its (infinite) ends.
+    fn base(settings: &CbfQpSettings<M>) -> Option<Self> {
+        let p0 = settings.delta_weight;
+        let positive = |w: f64| w > 0.0 && w.is_finite();
+        if !(positive(p0) && settings.control_weight.iter().all(|&w| positive(w))) {
+            return None;
+        }
+        let (lo, hi, lo_src, hi_src) = match &settings.bounds {
+            InputBounds::Box { lo, hi } => (
+                *lo,
+                *hi,
+                std::array::from_fn(|j| 2 * j),
+                std::array::from_fn(|j| 2 * j + 1),
+            ),
+            InputBounds::Unbounded => (
+                [f64::NEG_INFINITY; M],
+                [f64::INFINITY; M],
+                [usize::MAX; M],
+                [usize::MAX; M],
+            ),
+            InputBounds::Polytope { .. } => return None,
         };
+        Some(Self {
+            lo,
+            hi,
+            lo_src,
+            hi_src,
+            weight: settings.control_weight,
+            reference: [0.0; M],
+            clf: [None; M],
+            p0,
+        })
+    }
+
+    /// The relaxation's minimiser for control `j`, of
+    /// `w (u - r)² + p0 max(0, a u + c)²` over `[lo, hi]`, and the bound row
+    /// it rests on: `u = r` if the CLF row is slack there, else
+    /// `(w r - p0 a c) / (w + p0 a²)`, clamped.
+    fn minimiser(&self, j: usize) -> (f64, Option<usize>) {
+        let (w, r) = (self.weight[j], self.reference[j]);
+        let free = match self.clf[j] {
+            Some((a, c)) if a * r + c > 0.0 => (w * r - self.p0 * a * c) / (w + self.p0 * a * a),
+            _ => r,
+        };
+        self.clamp(j, free)
+    }
+
+    /// The derivative `φ(u) = 2 w (u - r) + 2 p0 a max(0, a u + c)` of
+    /// control `j`'s cost: continuous, strictly increasing, with a kink at
+    /// `a u + c = 0`.
+    fn slope(&self, j: usize, u: f64) -> f64 {
+        let (w, r) = (self.weight[j], self.reference[j]);
+        let clf = self.clf[j].map_or(0.0, |(a, c)| 2.0 * self.p0 * a * (a * u + c).max(0.0));
+        2.0 * w * (u - r) + clf
+    }
+
+    /// `u_j` clamped to its interval, and the bound row it then rests on.
+    fn clamp(&self, j: usize, free: f64) -> (f64, Option<usize>) {
         if free < self.lo[j] {
             (self.lo[j], Some(self.lo_src[j]))
         } else if free > self.hi[j] {
@@ -917,23 +943,6 @@ impl<const M: usize> Separable<M> {
         } else {
             (free, None)
         }
-    }
-
-    /// `φ(u)` of control `j` (see [`Self::minimiser`]).
-    fn slope(&self, j: usize, u: f64) -> f64 {
-        let (w, r) = (self.weight[j], self.reference[j]);
-        let clf = self.clf[j].map_or(0.0, |(a, c)| 2.0 * self.p0 * a * (a * u + c).max(0.0));
-        2.0 * w * (u - r) + clf
-    }
-
-    /// `u(λ)` with `t_j = λ α_j`, and `g(λ) = α . u(λ) + γ`.
-    fn at(&self, row: &Row<M>, lambda: f64) -> ([f64; M], [Option<usize>; M], f64) {
-        let mut u = [0.0; M];
-        let mut rests_on = [None; M];
-        for j in 0..M {
-            (u[j], rests_on[j]) = self.minimiser(j, lambda * row.a[j]);
-        }
-        (u, rests_on, row.value(&u))
     }
 
     /// The relaxation's optimum with the one extra row `α . u + γ >= 0`,
@@ -966,6 +975,7 @@ impl<const M: usize> Separable<M> {
         if best <= MARGIN * scale {
             return WithRow::Undecided;
         }
+        let path = LambdaPath::new(self, row);
         // λ where some `u_j` reaches an interval end or its CLF kink.
         breakpoints.clear();
         for (j, &alpha) in row.a.iter().enumerate() {
@@ -977,7 +987,7 @@ impl<const M: usize> Separable<M> {
                 .into_iter()
                 .flatten()
             {
-                let lambda = self.slope(j, u) / alpha;
+                let lambda = self.slope(j, u) * path.inv_alpha[j];
                 if lambda > 0.0 && lambda.is_finite() {
                     breakpoints.push(lambda);
                 }
@@ -987,7 +997,7 @@ impl<const M: usize> Separable<M> {
         // The piece [λa, λb] where g crosses 0 (g(0) < 0), by bisection over
         // the breakpoints and a point beyond them; g is linear on it.
         let far = 2.0 * breakpoints.last().copied().unwrap_or(0.0) + 1.0;
-        let g = |lambda: f64| self.at(row, lambda).2;
+        let g = |lambda: f64| path.at(self, row, lambda).2;
         let g_far = g(far);
         let (lambda_a, g_a, lambda_b, g_b) = if g_far >= 0.0 {
             // The first breakpoint with g >= 0 (or `far`).
@@ -1017,7 +1027,7 @@ impl<const M: usize> Separable<M> {
             (last, g_last, far, g_far)
         };
         let lambda = lambda_a + (0.0 - g_a) * (lambda_b - lambda_a) / (g_b - g_a);
-        let (u, rests_on, g) = self.at(row, lambda);
+        let (u, rests_on, g) = path.at(self, row, lambda);
         // Rounding may leave the row a hair short of active.
         let size = row.c.abs()
             + row
@@ -1030,6 +1040,60 @@ impl<const M: usize> Separable<M> {
             return WithRow::Undecided;
         }
         WithRow::Optimum { u, rests_on }
+    }
+}
+
+/// With the row `α . u + γ >= 0` and its multiplier `λ`, control `j`
+/// minimises `w (u - r)² + p0 max(0, a u + c)² - λ α_j u` over `[lo, hi]`:
+/// it solves `φ(u) = λ α_j` ([`Separable::slope`]), on the CLF row's slack
+/// piece if that root lies there, else on its active piece, then clamps.
+/// On each piece `u = base + rate λ`, so an evaluation needs no division.
+struct LambdaPath<const M: usize> {
+    slack_rate: [f64; M],
+    clf_base: [f64; M],
+    clf_rate: [f64; M],
+    inv_alpha: [f64; M],
+}
+
+impl<const M: usize> LambdaPath<M> {
+    fn new(sep: &Separable<M>, row: &Row<M>) -> Self {
+        let mut path = Self {
+            slack_rate: [0.0; M],
+            clf_base: [0.0; M],
+            clf_rate: [0.0; M],
+            inv_alpha: [0.0; M],
+        };
+        for (j, &alpha) in row.a.iter().enumerate() {
+            let (w, r) = (sep.weight[j], sep.reference[j]);
+            path.slack_rate[j] = 0.5 * alpha / w;
+            path.inv_alpha[j] = 1.0 / alpha;
+            if let Some((a, c)) = sep.clf[j] {
+                let den = w + sep.p0 * a * a;
+                path.clf_base[j] = (w * r - sep.p0 * a * c) / den;
+                path.clf_rate[j] = 0.5 * alpha / den;
+            }
+        }
+        path
+    }
+
+    /// `u(λ)`, the bound rows it rests on, and `g(λ) = α . u(λ) + γ`.
+    fn at(
+        &self,
+        sep: &Separable<M>,
+        row: &Row<M>,
+        lambda: f64,
+    ) -> ([f64; M], [Option<usize>; M], f64) {
+        let mut u = [0.0; M];
+        let mut rests_on = [None; M];
+        for j in 0..M {
+            let slack = sep.reference[j] + self.slack_rate[j] * lambda;
+            let free = match sep.clf[j] {
+                Some((a, c)) if a * slack + c > 0.0 => self.clf_base[j] + self.clf_rate[j] * lambda,
+                _ => slack,
+            };
+            (u[j], rests_on[j]) = sep.clamp(j, free);
+        }
+        (u, rests_on, row.value(&u))
     }
 }
 

@@ -11,7 +11,7 @@ use clarabel::solver::{
 };
 use serde::Serialize;
 
-use crate::core::controller::{ControlError, QpOutcome};
+use crate::core::controller::{ControlError, QpOutcome, SolvePath};
 use crate::core::plant::{Label, Scene, plant_qp, step_qp};
 use crate::learn::LearnError;
 use crate::learn::problem::{Region, label_all, label_all_uncached, sample_many};
@@ -57,6 +57,9 @@ pub struct BenchReport {
     pub clarabel: Timing,
     /// Clarabel's median over ours (rows built and solved).
     pub clarabel_ratio: f64,
+    /// How the captured QPs were answered: the separable closed form, the
+    /// one-row closed form, the solver warm, the solver cold.
+    pub qp_paths: [usize; 4],
     /// QPs where the two verdicts differ.
     pub verdict_mismatches: usize,
     /// Largest optimum difference on QPs both solved.
@@ -172,8 +175,17 @@ pub fn run(
     let mut qp = plant_qp(reg_setting.robot_plant(), 4, 2);
     let mut problems = Vec::with_capacity(captured.len());
     let mut ours = Vec::with_capacity(captured.len());
+    let mut qp_paths = [0; 4];
     for c in &captured {
         let out = solve_captured(&mut qp, c)?;
+        if let Some(path) = qp.solve_path() {
+            qp_paths[match path {
+                SolvePath::ClosedForm => 0,
+                SolvePath::OneRow => 1,
+                SolvePath::Warm => 2,
+                SolvePath::Cold => 3,
+            }] += 1;
+        }
         let (d, _, a, b) = qp.last_problem();
         problems.push((d.to_vec(), a.to_vec(), b.to_vec()));
         ours.push(out);
@@ -327,6 +339,7 @@ pub fn run(
         qp_solve_only: timing(solve_only),
         clarabel,
         clarabel_ratio: clarabel.median_ns / qp_solve.median_ns,
+        qp_paths,
         verdict_mismatches: mismatches,
         max_optimum_difference: max_diff,
         labels_per_s_h1,
@@ -347,6 +360,10 @@ impl BenchReport {
         s.push_str(&format!(
             "robot CBF-QP ({} captured QPs): ours {:.0} ns median (p10 {:.0}, p90 {:.0}) rows built and solved; {:.0} ns solve only\n",
             self.qp_count, self.qp_solve.median_ns, self.qp_solve.p10_ns, self.qp_solve.p90_ns, self.qp_solve_only.median_ns
+        ));
+        let [closed, one_row, warm, cold] = self.qp_paths;
+        s.push_str(&format!(
+            "answered by: closed form {closed}, one-row closed form {one_row}, solver warm {warm}, solver cold {cold}\n"
         ));
         s.push_str(&format!(
             "Clarabel on the same QPs: {:.0} ns median (p10 {:.0}, p90 {:.0}); ratio {:.1}x; verdict mismatches {}; max |u| difference {:.2e}\n",
