@@ -241,12 +241,22 @@ where
                 *pending = Some(e);
             }
         };
+        const SIGNAL_CHECK: Duration = Duration::from_millis(50);
+        let mut last_check = Instant::now();
         loop {
             let msg = py.detach(|| {
                 rx.lock()
                     .unwrap_or_else(|e| e.into_inner())
-                    .recv_timeout(Duration::from_millis(50))
+                    .recv_timeout(SIGNAL_CHECK)
             });
+            // Ctrl-C is seen every 50 ms, also while progress messages come
+            // faster than that.
+            if pending.is_none() && last_check.elapsed() >= SIGNAL_CHECK {
+                last_check = Instant::now();
+                if let Err(e) = py.check_signals() {
+                    stop(&mut pending, e);
+                }
+            }
             match msg {
                 Ok(Msg::Progress(phase, done, total)) => {
                     if pending.is_none()
@@ -275,13 +285,7 @@ where
                         }
                     };
                 }
-                Err(RecvTimeoutError::Timeout) => {
-                    if pending.is_none()
-                        && let Err(e) = py.check_signals()
-                    {
-                        stop(&mut pending, e);
-                    }
-                }
+                Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => {
                     return Err(PyRuntimeError::new_err("the worker thread vanished"));
                 }

@@ -1,6 +1,7 @@
 """Bad input raises a Python exception naming what is wrong; nothing crashes."""
 
 import _thread
+import signal
 import threading
 import time
 
@@ -152,6 +153,17 @@ def test_qp_errors(args, error, match):
         feasible.qp_solve(*args)
 
 
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler for the test: a job started in the
+    background by a shell inherits SIGINT ignored, and `interrupt_main` then
+    does nothing."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
+
+
+@pytest.mark.usefixtures("sigint_raises")
 def test_ctrl_c_stops_a_long_label(irregular):
     # About 20 s of labelling at horizon 60; Ctrl-C after 0.3 s.
     states = band_states("robot-irregular", 400_000, seed=5)
@@ -164,6 +176,7 @@ def test_ctrl_c_stops_a_long_label(irregular):
     assert irregular.label(states[:50], 60).shape == (50,)
 
 
+@pytest.mark.usefixtures("sigint_raises")
 def test_ctrl_c_stops_training(irregular):
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
