@@ -288,6 +288,7 @@ pub struct CbfQp<const M: usize> {
 
 /// Where the solution of a QP came from (for benchmarks and tests).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
 pub enum SolvePath {
     /// The optimum of the separable relaxation (box, single-coordinate rows and
     /// CLF rows) met every other row.
