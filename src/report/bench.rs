@@ -190,7 +190,9 @@ pub fn run(
         problems.push((d.to_vec(), a.to_vec(), b.to_vec()));
         ours.push(out);
     }
-    let batches = if quick { 11 } else { 31 };
+    // A batch takes well under a millisecond: many of them, so that the
+    // median is not one burst of load on a shared machine.
+    let batches = if quick { 21 } else { 201 };
     let mut built_and_solved = Vec::new();
     for _ in 0..batches {
         let t0 = Instant::now();
@@ -246,9 +248,10 @@ pub fn run(
                     value: e.to_string(),
                     expected: "a thread pool".into(),
                 })?;
-            // Best of three runs: the first also pays for page faults and a cold cache.
+            // Best of five runs: the first also pays for page faults and a
+            // cold cache, and a shared machine slows single runs by a third.
             let mut best = f64::INFINITY;
-            for _ in 0..3 {
+            for _ in 0..5 {
                 let t0 = Instant::now();
                 let labels = pool.install(|| label_all_uncached(setting, &states, &[], None))?;
                 std::hint::black_box(labels);
@@ -257,7 +260,9 @@ pub fn run(
             Ok(n as f64 / best)
         };
     let n1 = if quick { 20_000 } else { 200_000 };
-    let n60 = if quick { 1_000 } else { 10_000 };
+    // About 0.2 s per run on one thread, so that scheduling noise and the
+    // fixed cost of a parallel call stay small against the work.
+    let n60 = if quick { 4_000 } else { 40_000 };
     let mut irr60 = irr_setting.clone();
     irr60.horizon = 60;
     let labels_per_s_h1 = [
