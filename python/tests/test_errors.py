@@ -165,13 +165,14 @@ def sigint_raises():
 
 @pytest.mark.usefixtures("sigint_raises")
 def test_ctrl_c_stops_a_long_label(irregular):
-    # About 20 s of labelling at horizon 60; Ctrl-C after 0.3 s.
-    states = band_states("robot-irregular", 400_000, seed=5)
+    # About 10 s of labelling at horizon 60 on 2 threads (2.5 s per 400,000
+    # states measured); Ctrl-C after 0.3 s must stop it well before.
+    states = band_states("robot-irregular", 1_600_000, seed=5)
     t0 = time.monotonic()
     with pytest.raises(KeyboardInterrupt):
         threading.Timer(0.3, _thread.interrupt_main).start()
         irregular.label(states, 60, threads=2)
-    assert time.monotonic() - t0 < 3.0
+    assert time.monotonic() - t0 < 2.0
     # The cancel request is cleared: the next call runs to the end.
     assert irregular.label(states[:50], 60).shape == (50,)
 
