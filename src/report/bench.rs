@@ -51,7 +51,8 @@ pub struct BenchReport {
     pub qp_solve_ns_median: f64,
     /// Our solver timing.
     pub qp_solve: Timing,
-    /// Our solver on the prebuilt matrices only (no row building).
+    /// The active-set solver alone on the prebuilt matrices (no row
+    /// building, no closed forms).
     pub qp_solve_only: Timing,
     /// Clarabel on the same QPs (matrices prebuilt, solver set up and solved each time).
     pub clarabel: Timing,
@@ -363,7 +364,7 @@ impl BenchReport {
     pub fn to_text(&self) -> String {
         let mut s = String::new();
         s.push_str(&format!(
-            "robot CBF-QP ({} captured QPs): ours {:.0} ns median (p10 {:.0}, p90 {:.0}) rows built and solved; {:.0} ns solve only\n",
+            "robot CBF-QP ({} captured QPs): ours {:.0} ns median (p10 {:.0}, p90 {:.0}) rows built and solved; the active-set solver alone on the assembled QPs {:.0} ns\n",
             self.qp_count, self.qp_solve.median_ns, self.qp_solve.p10_ns, self.qp_solve.p90_ns, self.qp_solve_only.median_ns
         ));
         let [closed, one_row, warm, cold] = self.qp_paths;
