@@ -35,25 +35,9 @@ import numpy as np
 import feasible
 
 REPO = Path(__file__).resolve().parents[2]
-DISKS = {"robot-regular": [(0.0, 0.0)], "robot-irregular": [(-4.5, 4.5), (4.5, -4.5)]}
-
-
-def band_states(scenario, n, seed, band=(7.0, 13.0)):
-    """n states (dx, dy, theta, v) at distance `band` from the nearest disk centre."""
-    rng = np.random.default_rng(seed)
-    centres = np.array(DISKS[scenario])
-    out, have = [], 0
-    while have < n:
-        m = 2 * n
-        k = rng.integers(0, len(centres), m)
-        dist = rng.uniform(*band, m)
-        bearing = rng.uniform(-np.pi, np.pi, m)
-        p = centres[k] + dist[:, None] * np.stack([np.cos(bearing), np.sin(bearing)], 1)
-        nearest = np.min(np.linalg.norm(p[:, None, :] - centres[None], axis=2), axis=1)
-        p = p[nearest >= band[0]]
-        out.append(np.column_stack([p, rng.uniform(-np.pi, np.pi, len(p)), rng.uniform(0, 2, len(p))]))
-        have += len(p)
-    return np.ascontiguousarray(np.concatenate(out)[:n])
+# The same band states as the tests draw (python/tests/band.py).
+sys.path.insert(0, str(REPO / "python" / "tests"))
+from band import band_states  # noqa: E402
 
 
 def interleaved(fs, repeat):
