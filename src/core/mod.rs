@@ -8,12 +8,15 @@
 //! "objf") → [`learned`] (the learned feasibility row, eq. "feaset") →
 //! [`plant`] (a problem stated once: rows of the system, its obstacles and
 //! goal) → [`simulate`] (the closed loop). [`lp2d`] is the exact 2-D LP
-//! feasibility oracle the tests check the solver against.
+//! feasibility oracle the tests check the solver against. [`expr`] compiles
+//! user-written text (`f`, `g`, barriers, CLFs, features) into programs
+//! evaluated on the same scalars, so user systems differentiate like built-in ones.
 
 pub mod barrier;
 pub mod clf;
 pub mod composed;
 pub mod controller;
+pub mod expr;
 pub mod learned;
 pub mod lp2d;
 pub mod plant;
