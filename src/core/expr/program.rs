@@ -80,8 +80,9 @@ pub(crate) enum Callee {
     Power,
 }
 
-/// `f(a)` on any scalar; also the constant folder's arithmetic.
-#[inline(always)]
+/// `f(a)` on any scalar; also the constant folder's arithmetic. Out of
+/// line: keeps the machine's loop small (measured faster on nested duals).
+#[inline(never)]
 pub(crate) fn apply1<S: Scalar>(f: Func1, a: S) -> S {
     match f {
         Func1::Sqrt => a.sqrt(),
@@ -135,8 +136,8 @@ pub(crate) fn sign(v: f64) -> f64 {
     }
 }
 
-/// `f(a, b)` on any scalar.
-#[inline(always)]
+/// `f(a, b)` on any scalar (out of line, as [`apply1`]).
+#[inline(never)]
 pub(crate) fn apply2<S: Scalar>(f: Func2, a: S, b: S) -> S {
     match f {
         Func2::Atan2 => atan2(a, b),
@@ -260,6 +261,8 @@ pub(crate) enum Op {
     /// `top = top ∘ x[i]`.
     ArithState(Arith, u32),
     Neg,
+    /// `top = top * top` (`x^2`, the commonest power).
+    Square,
     Powi(i32),
     Powf(f64),
     F1(Func1),
@@ -289,7 +292,7 @@ pub(crate) fn emit(node: &Node, ops: &mut Vec<Op>) -> Result<usize, usize> {
         }
         Kind::Powi(a, n) => {
             let d = emit(a, ops)?;
-            push(ops, Op::Powi(*n));
+            push(ops, if *n == 2 { Op::Square } else { Op::Powi(*n) });
             d
         }
         Kind::Powf(a, p) => {
@@ -461,6 +464,7 @@ pub(crate) fn to_node(ops: &[Op], col: usize) -> Option<Node> {
             )),
             Op::ArithState(a, i) => leaf(Kind::Arith(a, bx(st.pop()?), bx(leaf(Kind::State(i))))),
             Op::Neg => leaf(Kind::Neg(bx(st.pop()?))),
+            Op::Square => leaf(Kind::Powi(bx(st.pop()?), 2)),
             Op::Powi(n) => leaf(Kind::Powi(bx(st.pop()?), n)),
             Op::Powf(p) => leaf(Kind::Powf(bx(st.pop()?), p)),
             Op::F1(f) => leaf(Kind::F1(f, bx(st.pop()?))),
@@ -474,6 +478,20 @@ pub(crate) fn to_node(ops: &[Op], col: usize) -> Option<Node> {
     }
     let root = st.pop()?;
     st.is_empty().then_some(root)
+}
+
+/// `a^n` by multiplication for small `n` (`f64::powi` and num-dual's are out of line).
+#[inline]
+fn powi<S: Scalar>(a: S, n: i32) -> S {
+    match n {
+        3 => a * a * a,
+        4 => {
+            let b = a * a;
+            b * b
+        }
+        -1 => a.recip(),
+        _ => a.powi(n),
+    }
 }
 
 /// Runs `ops` with a stack of `D - 1` slots plus the top in a register.
@@ -518,7 +536,8 @@ pub(crate) fn run<S: Scalar, const D: usize>(ops: &[Op], x: &[S], t: S) -> S {
             Op::CDiv(c) => top = S::from(c) / top,
             Op::ArithState(a, i) => top = a.apply(top, x[i as usize]),
             Op::Neg => top = -top,
-            Op::Powi(n) => top = top.powi(n),
+            Op::Square => top = top * top,
+            Op::Powi(n) => top = powi(top, n),
             Op::Powf(p) => top = top.powf(p),
             Op::F1(f) => top = apply1(f, top),
             Op::F2(f) => {

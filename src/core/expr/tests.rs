@@ -281,9 +281,9 @@ fn constants_fold_and_programs_fuse() {
         disk.ops,
         vec![
             Op::StateAddC(0, -1.0),
-            Op::Powi(2),
+            Op::Square,
             Op::StateAddC(1, -2.0),
-            Op::Powi(2),
+            Op::Square,
             Op::Arith(Arith::Add),
             Op::AddC(-0.25),
         ]
@@ -297,7 +297,7 @@ fn constants_fold_and_programs_fuse() {
             Op::MulC(5.0),
             Op::AddC(0.1),
             Op::State(2),
-            Op::Powi(2),
+            Op::Square,
             Op::MulC(0.25),
             Op::Arith(Arith::Add),
             Op::DivC(-1650.0),
