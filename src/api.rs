@@ -234,7 +234,7 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    fn of<Sys: ControlAffine<N, M>, const N: usize, const M: usize>(
+    pub(crate) fn of<Sys: ControlAffine<N, M>, const N: usize, const M: usize>(
         sys: &Sys,
         traj: &Trajectory<N, M>,
         summary: String,
@@ -275,7 +275,7 @@ pub struct SimOptions {
 
 /// Parses `values` (row-major, one sample per row) into samples of `problem`
 /// and labels them with `surfaces`.
-fn label_values<L, const N: usize, const M: usize>(
+pub(crate) fn label_values<L, const N: usize, const M: usize>(
     problem: &L,
     values: &[f64],
     surfaces: &[Hypersurface],

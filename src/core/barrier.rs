@@ -118,6 +118,13 @@ impl<const M: usize> BarrierRow<M> {
 pub trait BarrierFunction<const N: usize>: Sync {
     /// `b(x, t)`, generic over the scalar so that it can be differentiated.
     fn eval<S: Scalar>(&self, x: &[S; N], t: S) -> S;
+
+    /// The safety margin reported as a run's clearance, negative exactly
+    /// where `b < 0` (default: `b` itself). A barrier in squared units, such
+    /// as `|p - o|^2 - r^2`, can report the distance `|p - o| - r` instead.
+    fn clearance(&self, x: &[f64; N], t: f64) -> f64 {
+        self.eval(x, t)
+    }
 }
 
 /// Errors building a HOCBF row.

@@ -44,10 +44,11 @@ pub const RK4_SUBSTEPS: usize = 4;
 /// assert!((x[0] - (0.5 + 0.25)).abs() < 1e-14 && (x[1] - 2.0).abs() < 1e-14);
 /// ```
 pub trait ControlAffine<const N: usize, const M: usize>: Sync {
-    /// Names of the state coordinates (CSV headers, messages).
-    fn state_names(&self) -> [&'static str; N];
+    /// Names of the state coordinates (CSV headers, messages); a system
+    /// defined at run time (expressions) lends its own.
+    fn state_names(&self) -> [&str; N];
     /// Names of the controls.
-    fn control_names(&self) -> [&'static str; M];
+    fn control_names(&self) -> [&str; M];
     /// Drift `f(x)`.
     fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N];
     /// Actuation `g(x)`: row `i` holds `g_i1 .. g_iM`.

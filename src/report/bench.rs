@@ -410,3 +410,162 @@ impl BenchReport {
         s
     }
 }
+
+/// Expression-defined systems against hand-written ones, measured side by side.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ExprBench {
+    /// Horizon-80 labels per second on one thread: built-in `acc`, `acc_expr`.
+    pub acc_labels_per_s: [f64; 2],
+    /// One HOCBF row of relative degree 2 (double integrator, disk), ns:
+    /// hand-written Rust types, expressions.
+    pub row_ns: [Timing; 2],
+}
+
+/// A planar double integrator written in Rust, the oracle of the expression one.
+struct DoubleIntegrator;
+impl crate::core::system::ControlAffine<4, 2> for DoubleIntegrator {
+    fn state_names(&self) -> [&str; 4] {
+        ["px", "py", "vx", "vy"]
+    }
+    fn control_names(&self) -> [&str; 2] {
+        ["ax", "ay"]
+    }
+    fn drift<S: crate::core::system::Scalar>(&self, x: &[S; 4]) -> [S; 4] {
+        [x[2], x[3], S::from(0.0), S::from(0.0)]
+    }
+    fn actuation<S: crate::core::system::Scalar>(&self, _x: &[S; 4]) -> [[S; 2]; 4] {
+        let (o, l) = (S::from(0.0), S::from(1.0));
+        [[o, o], [o, o], [l, o], [o, l]]
+    }
+}
+/// `b = (px - 5)^2 + py^2 - 4`.
+#[derive(Clone, Copy)]
+struct Disk;
+impl crate::core::barrier::BarrierFunction<4> for Disk {
+    fn eval<S: crate::core::system::Scalar>(&self, x: &[S; 4], _t: S) -> S {
+        (x[0] - 5.0) * (x[0] - 5.0) + x[1] * x[1] - 4.0
+    }
+}
+
+/// Runs the expression benchmarks (`quick`: fewer states and repeats).
+pub fn expressions(quick: bool) -> Result<ExprBench, LearnError> {
+    use crate::core::barrier::Hocbf;
+    use crate::systems::acc::AccScenario;
+    use crate::systems::expr::{SystemSpec, compile_typed};
+    let scenario_err = |e: ScenarioError| LearnError::Settings {
+        field: "scenario".into(),
+        value: e.to_string(),
+        expected: "a shipped scenario".into(),
+    };
+    let builtin = AccScenario::from_toml(include_str!("../../scenarios/acc.toml"), "acc")
+        .map_err(scenario_err)?
+        .learning()
+        .map_err(|e| LearnError::Settings {
+            field: "acc".into(),
+            value: e.to_string(),
+            expected: "its HOCBF".into(),
+        })?;
+    let spec: SystemSpec =
+        crate::systems::parse_toml(include_str!("../../scenarios/acc_expr.toml"), "acc_expr")
+            .map_err(scenario_err)?;
+    let expr = compile_typed::<2, 1>(&spec, "acc_expr").map_err(scenario_err)?;
+    let expr = expr
+        .training
+        .as_ref()
+        .map(|t| t.problem.clone())
+        .ok_or_else(|| LearnError::Settings {
+            field: "acc_expr".into(),
+            value: "no [training]".into(),
+            expected: "a training table".into(),
+        })?;
+    let n = if quick { 2_000 } else { 20_000 };
+    let states = sample_many(&builtin, n, Region::Band, 5);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| LearnError::Settings {
+            field: "threads".into(),
+            value: e.to_string(),
+            expected: "a thread pool".into(),
+        })?;
+    let mut best = [f64::INFINITY; 2];
+    // Alternate the two, best of five each, so that load hits both alike.
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        std::hint::black_box(pool.install(|| label_all_uncached(&builtin, &states, &[], None))?);
+        best[0] = best[0].min(t0.elapsed().as_secs_f64());
+        let t0 = Instant::now();
+        std::hint::black_box(pool.install(|| label_all_uncached(&expr, &states, &[], None))?);
+        best[1] = best[1].min(t0.elapsed().as_secs_f64());
+    }
+    let acc_labels_per_s = best.map(|s| n as f64 / s);
+
+    let di: SystemSpec = crate::systems::parse_toml(
+        include_str!("../../scenarios/double_integrator.toml"),
+        "double_integrator",
+    )
+    .map_err(scenario_err)?;
+    let di = compile_typed::<4, 2>(&di, "double_integrator").map_err(scenario_err)?;
+    let hocbf_err = |e: crate::core::barrier::HocbfError| LearnError::Settings {
+        field: "hocbf".into(),
+        value: e.to_string(),
+        expected: "a row".into(),
+    };
+    let hand = Hocbf::new(Disk, &[1.0, 1.0]).map_err(hocbf_err)?;
+    let from_expr = &di.obstacles[0];
+    let xs: Vec<[f64; 4]> = sample_many(
+        &di.training
+            .as_ref()
+            .map(|t| t.problem.clone())
+            .ok_or_else(|| LearnError::Settings {
+                field: "double_integrator".into(),
+                value: "no [training]".into(),
+                expected: "a training table".into(),
+            })?,
+        1000,
+        Region::Band,
+        9,
+    );
+    let batches = if quick { 11 } else { 101 };
+    let (mut hand_ns, mut expr_ns) = (Vec::new(), Vec::new());
+    for _ in 0..batches {
+        let t0 = Instant::now();
+        for x in &xs {
+            std::hint::black_box(
+                hand.row::<_, 4, 2>(&DoubleIntegrator, x, 0.0)
+                    .map_err(hocbf_err)?,
+            );
+        }
+        hand_ns.push(t0.elapsed().as_nanos() as f64 / xs.len() as f64);
+        let t0 = Instant::now();
+        for x in &xs {
+            std::hint::black_box(
+                from_expr
+                    .row::<_, 4, 2>(&di.plant.system, x, 0.0)
+                    .map_err(hocbf_err)?,
+            );
+        }
+        expr_ns.push(t0.elapsed().as_nanos() as f64 / xs.len() as f64);
+    }
+    Ok(ExprBench {
+        acc_labels_per_s,
+        row_ns: [timing(hand_ns), timing(expr_ns)],
+    })
+}
+
+impl ExprBench {
+    /// Human-readable lines.
+    pub fn to_text(&self) -> String {
+        let [b, e] = self.acc_labels_per_s;
+        let [h, x] = self.row_ns;
+        format!(
+            "labels/s horizon 80, 1 thread: acc {b:.0}, acc_expr {e:.0} (expressions at {:.2}x the built-in)\n\
+             HOCBF row of relative degree 2 (double integrator, disk): hand-written {:.0} ns, expressions {:.0} ns median (p10 {:.0}, p90 {:.0})\n",
+            e / b,
+            h.median_ns,
+            x.median_ns,
+            x.p10_ns,
+            x.p90_ns
+        )
+    }
+}

@@ -20,6 +20,7 @@ use thiserror::Error;
 
 pub mod acc;
 pub mod car;
+pub mod expr;
 pub mod unicycle;
 
 /// The system a scenario is for.
@@ -146,6 +147,14 @@ pub enum ScenarioError {
         value: String,
         /// What was expected.
         expected: String,
+    },
+    /// An expression does not compile (the message names the field and the column).
+    #[error("{source_name}: {message}")]
+    Expression {
+        /// File or built-in name.
+        source_name: String,
+        /// The compiler's message.
+        message: String,
     },
     /// The scenario is for another system than the command expects.
     #[error("{source_name} is a {found} scenario; expected a {expected} scenario")]

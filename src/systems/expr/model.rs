@@ -1,0 +1,141 @@
+//! The parts of an expression-defined plant: each wraps compiled
+//! [`Expr`]essions and implements the core trait it stands for, generic over
+//! the scalar, so that HOCBF rows, CLF rows and feature Jacobians come from
+//! the same nested dual numbers as for the built-in systems.
+
+use std::sync::Arc;
+
+use crate::core::barrier::{BarrierFunction, Hocbf};
+use crate::core::clf::Lyapunov;
+use crate::core::composed::{ComposedPlant, GoalDistance, ReferenceControl};
+use crate::core::expr::Expr;
+use crate::core::learned::FeatureMap;
+use crate::core::system::{ControlAffine, Scalar};
+use crate::learn::problem::BoxLearning;
+
+/// `dx/dt = f(x) + g(x) u` with `f` and `g` as expressions of the states
+/// (and the scenario's parameters, folded in).
+#[derive(Clone, Debug)]
+pub struct ExprDynamics<const N: usize, const M: usize> {
+    /// State names.
+    pub states: Arc<[String]>,
+    /// Control names.
+    pub controls: Arc<[String]>,
+    /// `f_i`, `N` of them.
+    pub f: Arc<[Expr]>,
+    /// `g_ij`, row-major (`N` rows of `M`).
+    pub g: Arc<[Expr]>,
+}
+
+impl<const N: usize, const M: usize> ControlAffine<N, M> for ExprDynamics<N, M> {
+    fn state_names(&self) -> [&str; N] {
+        std::array::from_fn(|i| self.states[i].as_str())
+    }
+    fn control_names(&self) -> [&str; M] {
+        std::array::from_fn(|j| self.controls[j].as_str())
+    }
+    fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N] {
+        let t = S::from(0.0);
+        std::array::from_fn(|i| self.f[i].eval(x, t))
+    }
+    fn actuation<S: Scalar>(&self, x: &[S; N]) -> [[S; M]; N] {
+        let t = S::from(0.0);
+        std::array::from_fn(|i| std::array::from_fn(|j| self.g[i * M + j].eval(x, t)))
+    }
+}
+
+/// One obstacle's barrier `b(x, t)` with its type's parameters substituted,
+/// its clearance, and the features of the learned row at it.
+#[derive(Clone, Debug)]
+pub struct ExprBarrier {
+    /// Index of the barrier type (in the scenario's sorted type names).
+    pub kind: usize,
+    /// `b`.
+    pub b: Expr,
+    /// The reported margin (same sign as `b`), or `b` itself.
+    pub clearance: Option<Expr>,
+    /// Features `z = φ(x, t)` at this obstacle (empty for a type without a
+    /// learned constraint).
+    pub features: Arc<[Expr]>,
+}
+
+impl<const N: usize> BarrierFunction<N> for ExprBarrier {
+    fn eval<S: Scalar>(&self, x: &[S; N], t: S) -> S {
+        self.b.eval(x, t)
+    }
+    fn clearance(&self, x: &[f64; N], t: f64) -> f64 {
+        match &self.clearance {
+            Some(c) => c.eval(x, t),
+            None => self.b.eval(x, t),
+        }
+    }
+}
+
+/// A CLF `V(x, t)`.
+#[derive(Clone, Debug)]
+pub struct ExprClf(pub Expr);
+
+impl<const N: usize> Lyapunov<N> for ExprClf {
+    fn eval<S: Scalar>(&self, x: &[S; N], t: S) -> S {
+        self.0.eval(x, t)
+    }
+}
+
+/// The features of a learned row: their names and count; the expressions
+/// themselves sit in each obstacle's [`ExprBarrier::features`] (with that
+/// obstacle's parameters substituted).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExprFeatures {
+    /// Feature names.
+    pub names: Arc<[String]>,
+}
+
+impl<const N: usize> FeatureMap<N, Hocbf<ExprBarrier>> for ExprFeatures {
+    fn dim(&self) -> usize {
+        self.names.len()
+    }
+    fn names(&self) -> Vec<String> {
+        self.names.to_vec()
+    }
+    fn eval<S: Scalar>(&self, x: &[S; N], t: S, o: &Hocbf<ExprBarrier>, z: &mut [S]) {
+        for (zi, e) in z.iter_mut().zip(o.barrier.features.iter()) {
+            *zi = e.eval(x, t);
+        }
+    }
+}
+
+/// The goal: a distance expression, or none.
+#[derive(Clone, Debug, Default)]
+pub struct ExprGoal(pub Option<Expr>);
+
+impl<const N: usize> GoalDistance<N> for ExprGoal {
+    fn distance(&self, x: &[f64; N]) -> Option<f64> {
+        self.0.as_ref().map(|d| d.eval(x, 0.0))
+    }
+}
+
+/// The reference control `u_ref(x, t)`, or none.
+#[derive(Clone, Debug, Default)]
+pub struct ExprReference(pub Option<Arc<[Expr]>>);
+
+impl<const N: usize, const M: usize> ReferenceControl<N, M> for ExprReference {
+    fn reference(&self, x: &[f64; N], t: f64) -> Option<[f64; M]> {
+        self.0
+            .as_ref()
+            .map(|u| std::array::from_fn(|j| u[j].eval(x, t)))
+    }
+}
+
+/// The plant of an expression-defined system.
+pub type ExprPlant<const N: usize, const M: usize> = ComposedPlant<
+    ExprDynamics<N, M>,
+    ExprBarrier,
+    ExprClf,
+    ExprFeatures,
+    M,
+    ExprGoal,
+    ExprReference,
+>;
+
+/// Its learning problem: states uniform in the band, the type's obstacles placed.
+pub type ExprLearning<const N: usize, const M: usize> = BoxLearning<ExprPlant<N, M>, N, M>;
