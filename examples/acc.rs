@@ -18,12 +18,12 @@ mod acc;
 use feasible::core::barrier::check_relative_degree;
 use feasible::core::plant::Learned;
 use feasible::learn::train;
-use feasible::systems::{SystemKind, scenario_text};
+use feasible::systems::scenario_text;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let out = std::path::PathBuf::from(std::env::args().nth(1).unwrap_or_else(|| "out/acc".into()));
     std::fs::create_dir_all(&out)?;
-    let (text, name) = scenario_text("acc", SystemKind::Acc)?;
+    let (text, name) = scenario_text("acc", "acc")?;
     let s = acc::AccScenario::from_toml(&text, &name)?;
     let problem = s.learning()?;
 

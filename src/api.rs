@@ -1,41 +1,37 @@
-//! One entry point for the built-in systems, used by the command line and the
-//! Python package: load a scenario of any system by name or path, label
-//! states, train and evaluate a learned constraint, simulate the closed loop.
+//! One entry point for every registered system, used by the command line and
+//! the Python package: load a scenario of any system by name or path, label
+//! states, train and evaluate a learned constraint, simulate the closed loop
+//! (into a folder with its figures), run the random-map study where a system
+//! has one.
 //!
-//! Each operation dispatches to the system's own module and to the generic
-//! core ([`crate::learn::train`], [`crate::learn::problem::label_all`],
-//! [`crate::core::simulate::simulate`]); nothing here is specific to a method
-//! step. Bad input (a sample of the wrong length, NaN, a model of another
-//! system) is an [`AppError`] naming what is wrong.
+//! A system kind is one value behind one trait, [`SystemScenario`], found
+//! through the registry's rows ([`crate::systems::SYSTEMS`]); nothing here
+//! names a system. Its models are [`Model`]s: the typed file of the system
+//! behind a trait object ([`ModelData`]), so that a file is written back byte
+//! for byte as it was trained. Bad input (a sample of the wrong length, NaN, a
+//! model of another system) is an [`AppError`] naming what is wrong.
 
-use std::path::Path;
+use std::any::Any;
+use std::fmt::Debug;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 use thiserror::Error;
 
-use crate::core::controller::ControlError;
-use crate::core::learned::Hypersurface;
-use crate::core::plant::Learned;
+use crate::core::controller::{ControlError, RowError};
+use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES};
+use crate::core::plant::Plant;
 use crate::core::simulate::{Outcome, SimError, Trajectory};
 use crate::core::system::ControlAffine;
-use crate::learn::feedback::{IterationRow, LearnError, LearnSettings, Progress, train};
-use crate::learn::metrics::{Evaluation, evaluate_with};
-use crate::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
-use crate::learn::problem::{LearningProblem, label_all_uncached};
-use crate::systems::acc::{ACC_FEATURES, AccScenario};
-use crate::systems::car::run::{CarRunError, overtaking_csv};
-use crate::systems::car::{
-    CarFeatures, CarLearning, CarModel, DrivingScenario, car_model_file, load_car_model,
-    simulate_overtaking,
-};
-use crate::systems::unicycle::model::{
-    RobotModel, constraint_for, load_model as load_robot_model, model_features, robot_model_file,
-    training_setup,
-};
-use crate::systems::unicycle::{
-    RobotFeatures, RobotLearning, RobotRun, RunSpec as RobotRunSpec, Scenario,
-};
+use crate::learn::feedback::{IterationRow, LearnError, LearnSettings, Progress};
+use crate::learn::metrics::Evaluation;
+use crate::learn::model::{ModelError, ModelFile, read_text};
+use crate::learn::problem::{LearningProblem, label_all_uncached, sample_features};
 use crate::systems::{
-    ScenarioError, SystemKind, model_file_features, model_system, scenario_source, system_of,
+    SYSTEMS, ScenarioError, SystemEntry, model_file_features, model_system, scenario_source,
+    system_of,
 };
 
 /// Errors of the entry points.
@@ -59,62 +55,97 @@ pub enum AppError {
     /// An automatic row could not be built.
     #[error(transparent)]
     Hocbf(#[from] crate::core::barrier::HocbfError),
-    /// The overtaking run with its files.
+    /// A system's own run failed (writing its files, a random-map study).
     #[error(transparent)]
-    CarRun(#[from] CarRunError),
+    Run(Box<dyn std::error::Error + Send + Sync>),
+    /// Writing an output file or folder.
+    #[error(transparent)]
+    Io(#[from] crate::io::IoError),
     /// An argument is out of range.
     #[error("{0}")]
     Input(String),
 }
 
-/// The obstacle type of an ACC model: the lead car's headway barrier.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct AccType {
-    /// Name.
-    pub name: String,
-    /// Time headway `T` of `b = z - T v`.
-    pub headway: f64,
-    /// Lead speed `v0`.
-    pub lead_speed: f64,
+/// The typed model file of a system, behind a trait object: what every
+/// system's model has ([`ModelFile`] of the system's obstacle type).
+pub trait ModelData: Send + Sync + Debug {
+    /// The file as pretty JSON (the bytes `feasible train` writes).
+    fn to_json(&self) -> Result<String, ModelError>;
+    /// The training table.
+    fn table(&self) -> &[IterationRow];
+    /// The final evaluation.
+    fn evaluation(&self) -> &Evaluation;
+    /// Feature names.
+    fn features(&self) -> &[String];
+    /// The hypersurfaces whose rows the QP uses.
+    fn hypersurfaces(&self) -> Vec<Hypersurface>;
+    /// The learning settings it was trained with.
+    fn settings(&self) -> &LearnSettings;
+    /// Label horizon it was trained at.
+    fn horizon(&self) -> usize;
+    /// The scenario it was trained on.
+    fn scenario(&self) -> &str;
+    /// The training seed.
+    fn seed(&self) -> u64;
+    /// The typed file, for its system to downcast.
+    fn as_any(&self) -> &dyn Any;
 }
 
-/// An ACC model file.
-pub type AccModel = ModelFile<AccType>;
+impl<T> ModelData for ModelFile<T>
+where
+    T: Serialize + DeserializeOwned + Debug + Send + Sync + 'static,
+{
+    fn to_json(&self) -> Result<String, ModelError> {
+        ModelFile::to_json(self)
+    }
+    fn table(&self) -> &[IterationRow] {
+        &self.table
+    }
+    fn evaluation(&self) -> &Evaluation {
+        &self.evaluation
+    }
+    fn features(&self) -> &[String] {
+        &self.features
+    }
+    fn hypersurfaces(&self) -> Vec<Hypersurface> {
+        ModelFile::hypersurfaces(self)
+    }
+    fn settings(&self) -> &LearnSettings {
+        &self.settings
+    }
+    fn horizon(&self) -> usize {
+        self.horizon
+    }
+    fn scenario(&self) -> &str {
+        &self.scenario
+    }
+    fn seed(&self) -> u64 {
+        self.seed
+    }
+    fn as_any(&self) -> &dyn Any {
+        self
+    }
+}
 
-/// A scenario of any built-in system.
+/// A model file of any registered system: its registry row and the typed file.
 #[derive(Clone, Debug)]
-pub enum AnyScenario {
-    /// A robot scenario.
-    Robot(Box<Scenario>),
-    /// An overtaking scenario.
-    Car(Box<DrivingScenario>),
-    /// An adaptive-cruise-control scenario.
-    Acc(Box<AccScenario>),
+pub struct Model {
+    entry: &'static SystemEntry,
+    file: Arc<dyn ModelData>,
 }
 
-/// A model file of any built-in system.
-#[derive(Clone, Debug)]
-pub enum AnyModel {
-    /// A robot model.
-    Robot(RobotModel),
-    /// An overtaking model.
-    Car(CarModel),
-    /// An ACC model.
-    Acc(AccModel),
-}
-
-macro_rules! each_model {
-    ($m:expr, $x:ident => $body:expr) => {
-        match $m {
-            AnyModel::Robot($x) => $body,
-            AnyModel::Car($x) => $body,
-            AnyModel::Acc($x) => $body,
+impl Model {
+    /// The model `file` of the system of `entry`.
+    pub fn new<T>(entry: &'static SystemEntry, file: ModelFile<T>) -> Self
+    where
+        T: Serialize + DeserializeOwned + Debug + Send + Sync + 'static,
+    {
+        Self {
+            entry,
+            file: Arc::new(file),
         }
-    };
-}
+    }
 
-impl AnyModel {
     /// Loads a model file of any system, told apart by its `features`.
     pub fn load(path: &str) -> Result<Self, AppError> {
         let text = read_text(path)?;
@@ -124,31 +155,44 @@ impl AnyModel {
                 message: e.to_string(),
             })?;
         let features = model_file_features(&value);
-        Ok(match model_system(&features) {
-            Some((SystemKind::Unicycle, _)) => {
-                Self::Robot(load_robot_model(path, "a robot model")?)
-            }
-            Some((SystemKind::Car, _)) => Self::Car(load_car_model(path, "an overtaking model")?),
-            Some((SystemKind::Acc, _)) => Self::Acc(AccModel::from_json(&text, path)?),
+        match model_system(&features) {
+            Some(entry) => (entry.load_model)(path, entry.model_kind),
             None => {
-                return Err(ModelError::Invalid {
+                let hints: Vec<String> =
+                    SYSTEMS.iter().map(|e| (e.model_features_hint)()).collect();
+                Err(ModelError::Invalid {
                     path: path.to_owned(),
                     field: "features".into(),
                     message: format!(
-                        "{features:?} are the features of no system's model (robot: one of {:?}; overtaking: one of {:?}; acc: {:?})",
-                        RobotFeatures::ALL.map(|f| f.names()),
-                        CarFeatures::ALL.map(|f| f.names()),
-                        ACC_FEATURES
+                        "{features:?} are the features of no system's model ({})",
+                        hints.join("; ")
                     ),
                 }
-                .into());
+                .into())
             }
-        })
+        }
     }
 
+    /// The typed file, when it is a `ModelFile<T>` (its system's obstacle type `T`).
+    pub fn file<T: 'static>(&self) -> Option<&ModelFile<T>> {
+        self.file.as_any().downcast_ref()
+    }
+
+    /// Its system's registry key.
+    pub fn system(&self) -> &'static str {
+        self.entry.key
+    }
+    /// What kind of model it is, for messages ("a robot model").
+    pub fn kind(&self) -> &'static str {
+        self.entry.model_kind
+    }
+    /// The short tag of its kind ("robot", "car", "acc").
+    pub fn tag(&self) -> &'static str {
+        self.entry.model_tag
+    }
     /// The file as pretty JSON.
     pub fn to_json(&self) -> Result<String, ModelError> {
-        each_model!(self, m => m.to_json())
+        self.file.to_json()
     }
     /// Writes the file atomically.
     pub fn save(&self, path: &Path) -> Result<(), AppError> {
@@ -157,36 +201,47 @@ impl AnyModel {
     }
     /// The training table.
     pub fn table(&self) -> &[IterationRow] {
-        each_model!(self, m => &m.table)
+        self.file.table()
     }
     /// The final evaluation.
     pub fn evaluation(&self) -> &Evaluation {
-        each_model!(self, m => &m.evaluation)
+        self.file.evaluation()
     }
     /// Feature names.
     pub fn features(&self) -> &[String] {
-        each_model!(self, m => &m.features)
+        self.file.features()
     }
     /// The hypersurfaces whose rows the QP uses.
     pub fn hypersurfaces(&self) -> Vec<Hypersurface> {
-        each_model!(self, m => m.hypersurfaces())
+        self.file.hypersurfaces()
     }
     /// The learning settings it was trained with.
     pub fn settings(&self) -> &LearnSettings {
-        each_model!(self, m => &m.settings)
-    }
-    /// What kind of model it is, for messages.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Self::Robot(_) => "a robot model",
-            Self::Car(_) => "an overtaking model",
-            Self::Acc(_) => "an ACC model",
-        }
+        self.file.settings()
     }
     /// Label horizon it was trained at.
     pub fn horizon(&self) -> usize {
-        each_model!(self, m => m.horizon)
+        self.file.horizon()
     }
+    /// The scenario it was trained on.
+    pub fn scenario(&self) -> &str {
+        self.file.scenario()
+    }
+    /// The training seed.
+    pub fn seed(&self) -> u64 {
+        self.file.seed()
+    }
+}
+
+/// The typed file of `model`, or the error that it is not the model `needed`
+/// says (`"scenario `x` needs an ACC model"`).
+pub fn typed_model<'a, T: 'static>(
+    model: &'a Model,
+    needed: &str,
+) -> Result<&'a ModelFile<T>, AppError> {
+    model
+        .file::<T>()
+        .ok_or_else(|| AppError::Input(format!("the model is {}; {needed}", model.kind())))
 }
 
 /// One iteration's first batch of robot samples with their labels.
@@ -195,9 +250,9 @@ pub type LabelledBatch = Vec<([f64; 4], i8)>;
 /// What `train` produced.
 pub struct TrainedModel {
     /// The model file.
-    pub model: AnyModel,
+    pub model: Model,
     /// The first batch of each iteration (robot scenarios, for the Fig. 5 scatter).
-    pub robot_samples: Option<Vec<LabelledBatch>>,
+    pub samples: Option<Vec<LabelledBatch>>,
     /// The name of the feature map used.
     pub features: String,
 }
@@ -234,7 +289,8 @@ pub struct RunRecord {
 }
 
 impl RunRecord {
-    fn of<Sys: ControlAffine<N, M>, const N: usize, const M: usize>(
+    /// The record of `traj`, a run of `sys`, with its summary line and CSV.
+    pub fn of<Sys: ControlAffine<N, M>, const N: usize, const M: usize>(
         sys: &Sys,
         traj: &Trajectory<N, M>,
         summary: String,
@@ -262,20 +318,330 @@ impl RunRecord {
     }
 }
 
-/// Options of [`AnyScenario::simulate`].
+/// Options of [`SystemScenario::simulate`] and [`SystemScenario::simulate_to`].
+/// Systems without a map of destinations take only the defaults
+/// ([`SystemScenario::takes_run_options`]).
 #[derive(Clone, Debug, Default)]
 pub struct SimOptions {
-    /// Destination (robot; default: the scenario's).
+    /// Destination (default: the scenario's).
     pub destination: Option<[f64; 2]>,
-    /// Sensor seed (robot).
+    /// Sensor seed.
     pub seed: u64,
-    /// Drop the control box (robot).
+    /// Drop the control box.
     pub relax_bounds: bool,
+    /// Activation clearance of the detour tie-break (0: off; default: the scenario's).
+    pub detour_clearance: Option<f64>,
+    /// Run every test case of the scenario (`--all-destinations`).
+    pub all_cases: bool,
+}
+
+/// What [`SystemScenario::simulate_to`] ran and printed.
+#[derive(Clone, Debug, Default)]
+pub struct SimulateReport {
+    /// Warnings (printed on stderr).
+    pub warnings: Vec<String>,
+    /// The lines `simulate` prints.
+    pub lines: Vec<String>,
+    /// Each run with its case name (one entry without `all_cases`).
+    pub runs: Vec<(String, RunRecord)>,
+}
+
+/// Options of [`SystemScenario::montecarlo`] (`feasible montecarlo`).
+#[derive(Clone, Debug)]
+pub struct MonteCarloOptions {
+    /// Model files, one controller per entry; files joined by commas make one
+    /// controller with a model per type. Empty: train each type's default in-process.
+    pub constraints: Vec<String>,
+    /// Episodes exported as scenario files into `out`.
+    pub export_episodes: Vec<usize>,
+    /// Another scenario whose types the maps mix in.
+    pub mix: Option<String>,
+    /// Number of random episodes.
+    pub episodes: usize,
+    /// Master seed.
+    pub seed: u64,
+    /// Folder for the figure, the CSV and exported episodes.
+    pub out: Option<PathBuf>,
+    /// Gain of the braking-distance baseline.
+    pub braking_gain: f64,
+    /// Samples per point of the gain grid.
+    pub grid_samples: usize,
+    /// No messages (the grid) on the log.
+    pub quiet: bool,
+}
+
+impl Default for MonteCarloOptions {
+    fn default() -> Self {
+        Self {
+            constraints: Vec::new(),
+            export_episodes: Vec::new(),
+            mix: None,
+            episodes: 1000,
+            seed: 1,
+            out: None,
+            braking_gain: 1.0,
+            grid_samples: 10_000,
+            quiet: false,
+        }
+    }
+}
+
+impl MonteCarloOptions {
+    /// Checks the numbers, naming the command-line flag.
+    pub fn validate(&self) -> Result<(), AppError> {
+        let bad = |m: String| Err(AppError::Input(m));
+        if self.episodes == 0 {
+            return bad("--episodes must be at least 1".into());
+        }
+        if !(self.braking_gain.is_finite() && self.braking_gain > 0.0) {
+            return bad("--braking-gain must be a positive number".into());
+        }
+        if !self.export_episodes.is_empty() && self.out.is_none() {
+            return bad("--export-episode needs --out DIR".into());
+        }
+        if let Some(&k) = self.export_episodes.iter().find(|&&k| k >= self.episodes) {
+            return bad(format!(
+                "--export-episode {k}: the run has episodes 0..{}",
+                self.episodes
+            ));
+        }
+        if self.grid_samples == 0 {
+            return bad("--grid-samples must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// What a long operation reports while it runs.
+pub enum Event<'a> {
+    /// Stage `phase` of `what` (a training run), `done` of `total` steps.
+    Stage {
+        /// Which run ("train robot-regular").
+        what: &'a str,
+        /// The stage.
+        phase: &'a str,
+        /// Steps done.
+        done: usize,
+        /// Steps in all (0: unknown).
+        total: usize,
+    },
+    /// `done` of `total` items (episodes) finished.
+    Count {
+        /// What is counted.
+        what: &'a str,
+        /// Finished.
+        done: usize,
+        /// In all.
+        total: usize,
+    },
+    /// A stage of `what` ended.
+    Finished(&'a str),
+    /// A line for the log (stderr).
+    Message(&'a str),
+    /// A warning (stderr, `warning: ` in front).
+    Warning(&'a str),
+}
+
+/// Where [`Event`]s go.
+pub type Events<'a> = &'a (dyn Fn(Event<'_>) + Sync);
+
+/// What [`SystemScenario::montecarlo`] measured.
+#[derive(Clone, Debug)]
+pub struct MonteCarloReport {
+    /// One summary per controller (`{"name", "episodes", "infeasible", ...}`).
+    pub controllers: serde_json::Value,
+    /// The table `feasible montecarlo` prints (with its heading and the files written).
+    pub text: String,
+    /// Files written.
+    pub written: Vec<PathBuf>,
+}
+
+/// An obstacle of a scenario's map, as plain data.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObstacleInfo {
+    /// Label on figures.
+    pub label: String,
+    /// Its type's name.
+    pub type_name: String,
+    /// Its disks `(x, y, safe radius)` in world coordinates.
+    pub disks: Vec<(f64, f64, f64)>,
+}
+
+/// The learned rows of a model at states: `a` (n × S × M), `c` (n × S), and `M`.
+pub type LearnedRows = (Vec<f64>, Vec<f64>, usize);
+
+/// A scenario of one system kind: everything the command line and the
+/// Python package do with it. A system implements this for its scenario type
+/// and registers a [`SystemEntry`] row; the defaults are what a system
+/// without maps of destinations does (no run options, no random-map study).
+pub trait SystemScenario: Send + Sync + Debug {
+    /// Its registry row.
+    fn entry(&self) -> &'static SystemEntry;
+    /// The scenario's name.
+    fn name(&self) -> &str;
+    /// The scenario itself, for its system's code to downcast.
+    fn as_any(&self) -> &dyn Any;
+    /// What the scenario allows but probably does not mean (printed as warnings).
+    fn warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// Names of the coordinates of a labelled state.
+    fn sample_names(&self) -> Result<Vec<String>, AppError>;
+    /// The default label horizon of its learning problem.
+    fn horizon(&self) -> Result<usize, AppError>;
+    /// What the scenario's model must be, for messages
+    /// ("scenario `acc` needs an ACC model").
+    fn needed(&self) -> String;
+    /// Loads a model file for this scenario, with a plain message when it is
+    /// another system's.
+    fn load_model(&self, path: &str) -> Result<Model, AppError> {
+        (self.entry().load_model)(path, &self.needed())
+    }
+    /// Labels `values` (row-major, [`Self::sample_names`] per row) at
+    /// `horizon` (default: the scenario's) with the learned rows of `model`
+    /// in the QP: `1` feasible for the horizon, `-1` infeasible within it,
+    /// `0` not admissible.
+    fn label(
+        &self,
+        values: &[f64],
+        horizon: Option<usize>,
+        model: Option<&Model>,
+    ) -> Result<Vec<i8>, AppError>;
+    /// The learning settings `train` uses.
+    fn learn_settings(&self) -> Result<LearnSettings, AppError>;
+    /// Feedback training from `seed`; `features` picks a feature map by key.
+    fn train(
+        &self,
+        features: Option<&str>,
+        seed: u64,
+        settings: Option<LearnSettings>,
+        progress: Progress<'_>,
+    ) -> Result<TrainedModel, AppError>;
+    /// Whether [`Self::write_training_figures`] applies.
+    fn has_training_figures(&self) -> bool {
+        false
+    }
+    /// Writes the training scatter of every iteration into `dir`.
+    fn write_training_figures(&self, _trained: &TrainedModel, _dir: &Path) -> Result<(), AppError> {
+        Err(AppError::Input(format!(
+            "--figures applies to robot scenarios, not to `{}`",
+            self.name()
+        )))
+    }
+    /// In-band rate, generalization and coverage of `model` on `samples`
+    /// states per band from `seed`.
+    fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError>;
+    /// Whether the [`SimOptions`] other than the defaults apply.
+    fn takes_run_options(&self) -> bool {
+        false
+    }
+    /// One closed-loop run with the learned rows of `model`, if any.
+    fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError>;
+    /// The runs of `feasible simulate` (every case with `opts.all_cases`),
+    /// writing its files into `out` when given (trajectory CSVs,
+    /// `summary.json`, figures, `outcomes.csv`).
+    fn simulate_to(
+        &self,
+        model: Option<&Model>,
+        opts: &SimOptions,
+        out: Option<&Path>,
+    ) -> Result<SimulateReport, AppError>;
+    /// Compares controllers on random maps (`feasible montecarlo`).
+    fn montecarlo(
+        &self,
+        _opts: &MonteCarloOptions,
+        _events: Events<'_>,
+    ) -> Result<MonteCarloReport, AppError> {
+        Err(AppError::Input(format!(
+            "montecarlo is not available for system `{}`: it draws random maps of disk obstacles and needs a robot scenario, not `{}`",
+            self.entry().key,
+            self.name()
+        )))
+    }
+    /// Features `z` (n × D) of the states `values` (n × [`Self::sample_names`])
+    /// as `model` reads them.
+    fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError>;
+    /// The learned rows of `model` at the states `values`.
+    fn learned_rows(&self, model: &Model, values: &[f64]) -> Result<LearnedRows, AppError>;
+    /// The obstacles of the map (empty for a system without a map).
+    fn obstacles(&self) -> Vec<ObstacleInfo> {
+        Vec::new()
+    }
+    /// The start state of a map (`None` for a system without a map).
+    fn start(&self) -> Option<Vec<f64>> {
+        None
+    }
+    /// The destination of a map.
+    fn destination(&self) -> Option<[f64; 2]> {
+        None
+    }
+    /// The training reference point and destination while labelling.
+    fn training_reference(&self) -> Option<([f64; 2], [f64; 2])> {
+        None
+    }
+}
+
+/// The three methods of [`SystemScenario`] every scenario type with a
+/// `name` field writes alike: `entry` (the registry row `$entry`), `name`
+/// and `as_any`.
+#[macro_export]
+macro_rules! scenario_basics {
+    ($entry:expr) => {
+        fn entry(&self) -> &'static $crate::systems::SystemEntry {
+            &$entry
+        }
+        fn name(&self) -> &str {
+            &self.name
+        }
+        fn as_any(&self) -> &dyn std::any::Any {
+            self
+        }
+    };
+}
+
+/// Loads a built-in scenario by name or a TOML file by path.
+pub fn load(name_or_path: &str) -> Result<Box<dyn SystemScenario>, AppError> {
+    let (text, name, entry) = scenario_source(name_or_path)?;
+    (entry.parse)(&text, &name)
+}
+
+/// Parses scenario TOML of any system (`source_name` names it in errors).
+pub fn from_toml(text: &str, source_name: &str) -> Result<Box<dyn SystemScenario>, AppError> {
+    (system_of(text, source_name)?.parse)(text, source_name)
+}
+
+/// The canonical key of a `--features` choice of any system, or the message
+/// listing every system's choices.
+pub fn feature_key(key: &str) -> Result<&'static str, String> {
+    if let Some(k) = SYSTEMS.iter().find_map(|e| (e.feature_key)(key)) {
+        return Ok(k);
+    }
+    let hints: Vec<String> = SYSTEMS.iter().filter_map(|e| (e.features_hint)()).collect();
+    Err(format!(
+        "unknown features `{key}`: expected `paper` or, {}",
+        hints.join("; ")
+    ))
+}
+
+/// Rejects a horizon of 0.
+pub fn check_horizon(horizon: Option<usize>) -> Result<(), AppError> {
+    if horizon == Some(0) {
+        return Err(AppError::Input("horizon must be at least 1".into()));
+    }
+    Ok(())
+}
+
+/// Rejects a sample count of 0.
+pub fn check_samples(samples: usize) -> Result<(), AppError> {
+    if samples == 0 {
+        return Err(AppError::Input("samples must be at least 1".into()));
+    }
+    Ok(())
 }
 
 /// Parses `values` (row-major, one sample per row) into samples of `problem`
 /// and labels them with `surfaces`.
-fn label_values<L, const N: usize, const M: usize>(
+pub fn label_values<L, const N: usize, const M: usize>(
     problem: &L,
     values: &[f64],
     surfaces: &[Hypersurface],
@@ -313,434 +679,79 @@ where
         .collect())
 }
 
-impl AnyScenario {
-    /// Loads a built-in scenario by name or a TOML file by path.
-    pub fn load(name_or_path: &str) -> Result<Self, AppError> {
-        let (text, name, kind) = scenario_source(name_or_path)?;
-        Self::parse(&text, &name, kind)
-    }
-
-    /// Parses scenario TOML of any system (`source_name` names it in errors).
-    pub fn from_toml(text: &str, source_name: &str) -> Result<Self, AppError> {
-        Self::parse(text, source_name, system_of(text, source_name)?)
-    }
-
-    fn parse(text: &str, name: &str, kind: SystemKind) -> Result<Self, AppError> {
-        Ok(match kind {
-            SystemKind::Unicycle => Self::Robot(Box::new(Scenario::from_toml(text, name)?)),
-            SystemKind::Car => Self::Car(Box::new(DrivingScenario::from_toml(text, name)?)),
-            SystemKind::Acc => Self::Acc(Box::new(AccScenario::from_toml(text, name)?)),
-        })
-    }
-
-    /// The scenario's name.
-    pub fn name(&self) -> &str {
-        match self {
-            Self::Robot(s) => &s.name,
-            Self::Car(s) => &s.name,
-            Self::Acc(s) => &s.name,
+/// Features `z` (n × D) of the samples in `values` (n × k).
+pub fn features_of<L, const N: usize, const M: usize>(problem: &L, values: &[f64]) -> Vec<f64>
+where
+    L: LearningProblem<N, M>,
+{
+    let k = problem.sample_names().len();
+    let d = problem.features().dim();
+    let mut out = Vec::with_capacity(values.len() / k.max(1) * d);
+    let mut z = [0.0; MAX_FEATURES];
+    for chunk in values.chunks_exact(k.max(1)) {
+        if let Some(sample) = problem.sample_from(chunk) {
+            sample_features(problem, &sample, &mut z[..d]);
+            out.extend_from_slice(&z[..d]);
         }
     }
-
-    /// Its system.
-    pub fn system(&self) -> SystemKind {
-        match self {
-            Self::Robot(_) => SystemKind::Unicycle,
-            Self::Car(_) => SystemKind::Car,
-            Self::Acc(_) => SystemKind::Acc,
-        }
-    }
-
-    /// What the scenario allows but probably does not mean (printed as warnings).
-    pub fn warnings(&self) -> Vec<String> {
-        match self {
-            Self::Robot(s) => s.warnings(),
-            _ => Vec::new(),
-        }
-    }
-
-    /// Names of the coordinates of a labelled state.
-    pub fn sample_names(&self) -> Result<Vec<String>, AppError> {
-        Ok(match self {
-            Self::Robot(s) => RobotLearning::from_scenario(s, None)?.sample_names(),
-            Self::Car(s) => CarLearning::new(s).sample_names(),
-            Self::Acc(s) => s.learning()?.sample_names(),
-        })
-    }
-
-    /// What the scenario's model must be, for messages.
-    fn needed(&self) -> String {
-        match self {
-            Self::Robot(s) => format!(
-                "scenario `{}` needs a robot model for type `{}`",
-                s.name,
-                s.training.as_ref().map_or("?", |t| t.type_name.as_str())
-            ),
-            Self::Car(s) => format!(
-                "scenario `{}` needs an overtaking model (car features)",
-                s.name
-            ),
-            Self::Acc(s) => format!("scenario `{}` needs an ACC model", s.name),
-        }
-    }
-
-    /// Loads a model file for this scenario, with a plain message when it is another system's.
-    pub fn load_model(&self, path: &str) -> Result<AnyModel, AppError> {
-        let needed = self.needed();
-        Ok(match self {
-            Self::Robot(_) => AnyModel::Robot(load_robot_model(path, &needed)?),
-            Self::Car(_) => AnyModel::Car(load_car_model(path, &needed)?),
-            Self::Acc(_) => {
-                let text = read_text(path)?;
-                let kind = serde_json::from_str::<serde_json::Value>(&text)
-                    .ok()
-                    .and_then(|v| model_system(&model_file_features(&v)));
-                match kind {
-                    Some((SystemKind::Acc, _)) => AnyModel::Acc(AccModel::from_json(&text, path)?),
-                    other => {
-                        return Err(ModelError::WrongKind {
-                            path: path.to_owned(),
-                            what: other.map_or("not an ACC model", |(_, what)| what).into(),
-                            needed,
-                        }
-                        .into());
-                    }
-                }
-            }
-        })
-    }
-
-    fn model_mismatch(&self, model: &AnyModel) -> AppError {
-        AppError::Input(format!("the model is {}; {}", model.kind(), self.needed()))
-    }
-
-    /// The robot problem with the model's features, and the model's surfaces
-    /// matched to the scenario's type.
-    fn robot_problem(
-        s: &Scenario,
-        model: Option<&RobotModel>,
-        horizon: Option<usize>,
-    ) -> Result<(RobotLearning, Vec<Hypersurface>), AppError> {
-        let mut setting = RobotLearning::from_scenario(s, horizon)?;
-        let mut surfaces = Vec::new();
-        if let Some(m) = model {
-            surfaces = constraint_for(m, s)?.surfaces;
-            setting = setting.with_features(model_features(m));
-        }
-        Ok((setting, surfaces))
-    }
-
-    /// Labels `values` (row-major, [`Self::sample_names`] per row) at `horizon`
-    /// (default: the scenario's) with the learned rows of `model` in the QP:
-    /// `1` feasible for the horizon, `-1` infeasible within it, `0` not admissible.
-    pub fn label(
-        &self,
-        values: &[f64],
-        horizon: Option<usize>,
-        model: Option<&AnyModel>,
-    ) -> Result<Vec<i8>, AppError> {
-        if horizon == Some(0) {
-            return Err(AppError::Input("horizon must be at least 1".into()));
-        }
-        match (self, model) {
-            (Self::Robot(s), None) => {
-                let (p, h) = Self::robot_problem(s, None, horizon)?;
-                label_values(&p, values, &h, None)
-            }
-            (Self::Robot(s), Some(AnyModel::Robot(m))) => {
-                let (p, h) = Self::robot_problem(s, Some(m), horizon)?;
-                label_values(&p, values, &h, None)
-            }
-            (Self::Car(s), m @ (None | Some(AnyModel::Car(_)))) => {
-                let h = m.map(AnyModel::hypersurfaces).unwrap_or_default();
-                label_values(
-                    &CarLearning::new(&car_with_model(s, m)),
-                    values,
-                    &h,
-                    horizon,
-                )
-            }
-            (Self::Acc(s), m @ (None | Some(AnyModel::Acc(_)))) => {
-                let h = m.map(AnyModel::hypersurfaces).unwrap_or_default();
-                label_values(&s.learning()?, values, &h, horizon)
-            }
-            (_, Some(m)) => Err(self.model_mismatch(m)),
-        }
-    }
-
-    /// The learning settings `train` uses.
-    pub fn learn_settings(&self) -> Result<LearnSettings, AppError> {
-        Ok(match self {
-            Self::Robot(s) => training_setup(s)?.1,
-            Self::Car(s) => s.training.learn_settings(),
-            Self::Acc(s) => s.learning.clone().unwrap_or_default(),
-        })
-    }
-
-    /// Feedback training from `seed`; `features` picks the feature map of a
-    /// robot or overtaking scenario by its key (`paper`, `polar`, `oriented`, ...;
-    /// default: the scenario's, else the type's best measured map).
-    pub fn train(
-        &self,
-        features: Option<&str>,
-        seed: u64,
-        settings: Option<LearnSettings>,
-        progress: Progress<'_>,
-    ) -> Result<TrainedModel, AppError> {
-        let settings_given = settings.is_some();
-        let learn = match settings {
-            Some(l) => l,
-            None => self.learn_settings()?,
-        };
-        if features.is_some() && matches!(self, Self::Acc(_)) {
-            return Err(AppError::Input(format!(
-                "--features applies to robot and overtaking scenarios; `{}` has one feature map",
-                self.name()
-            )));
-        }
-        Ok(match self {
-            Self::Robot(s) => {
-                let (mut setting, _) = training_setup(s)?;
-                if let Some(key) = features {
-                    let f = RobotFeatures::from_key(key).ok_or_else(|| {
-                        AppError::Input(format!(
-                            "unknown features `{key}` for `{}`: expected `paper` (or `relative`), {}",
-                            s.name,
-                            RobotFeatures::ALL[1..].iter().map(|f| format!("`{}`", f.key())).collect::<Vec<_>>().join(", ")
-                        ))
-                    })?;
-                    if f == RobotFeatures::Polar && setting.disks().len() != 1 {
-                        return Err(AppError::Input(format!(
-                            "features `polar` need a single-disk type (rotation-invariant); `{}` has {} disks",
-                            s.name,
-                            setting.disks().len()
-                        )));
-                    }
-                    setting = setting.with_features(f);
-                }
-                let trained = train(&setting, &learn, seed, progress)?;
-                TrainedModel {
-                    features: setting.features.key().to_owned(),
-                    model: AnyModel::Robot(robot_model_file(s, &setting, &learn, &trained, seed)),
-                    robot_samples: Some(trained.samples),
-                }
-            }
-            Self::Car(s) => {
-                let mut s = s.clone();
-                if let Some(key) = features {
-                    s.training.features = CarFeatures::from_key(key).ok_or_else(|| {
-                        AppError::Input(format!(
-                            "unknown features `{key}` for `{}`: expected one of {}",
-                            s.name,
-                            CarFeatures::ALL.map(|f| f.key()).join(", ")
-                        ))
-                    })?;
-                    // Unit divisors are the raw features whatever their number.
-                    if s.training.feature_scale.iter().all(|v| *v == 1.0) {
-                        s.training.feature_scale.clear();
-                    }
-                    s.validate()?;
-                }
-                let s = &s;
-                let learn = match settings_given {
-                    true => learn,
-                    false => s.training.learn_settings(),
-                };
-                let trained = train(&CarLearning::new(s), &learn, seed, progress)?;
-                if trained.active.is_empty() {
-                    return Err(AppError::Input(format!(
-                        "{}: no infeasible states found; expected a band in which the plain QP is sometimes infeasible",
-                        s.name
-                    )));
-                }
-                TrainedModel {
-                    features: s.training.features.key().into(),
-                    model: AnyModel::Car(car_model_file(s, &learn, &trained, seed)),
-                    robot_samples: None,
-                }
-            }
-            Self::Acc(s) => {
-                let problem = s.learning()?;
-                let trained = train(&problem, &learn, seed, progress)?;
-                let meta = ModelMeta {
-                    scenario: s.name.clone(),
-                    obstacle_type: AccType {
-                        name: "lead car".into(),
-                        headway: s.headway,
-                        lead_speed: s.lead_speed,
-                    },
-                    reference: None,
-                    features: ACC_FEATURES.map(String::from).to_vec(),
-                    horizon: s.horizon,
-                    seed,
-                    p_h: 1.0,
-                };
-                TrainedModel {
-                    features: "acc".into(),
-                    model: AnyModel::Acc(model_file(meta, &learn, &trained)),
-                    robot_samples: None,
-                }
-            }
-        })
-    }
-
-    /// In-band rate, generalization and coverage of `model` on `samples`
-    /// states per band from `seed` (robot: admissible in-band states).
-    pub fn evaluate(
-        &self,
-        model: &AnyModel,
-        samples: usize,
-        seed: u64,
-    ) -> Result<Evaluation, AppError> {
-        if samples == 0 {
-            return Err(AppError::Input("samples must be at least 1".into()));
-        }
-        let until = model.settings().test_until_admissible;
-        Ok(match (self, model) {
-            (Self::Robot(s), AnyModel::Robot(m)) => {
-                let (p, h) = Self::robot_problem(s, Some(m), None)?;
-                evaluate_with(&p, &h, samples, samples, until, seed)?
-            }
-            (Self::Car(s), AnyModel::Car(m)) => evaluate_with(
-                &CarLearning::new(&car_with_model(s, Some(model))),
-                &m.hypersurfaces(),
-                samples,
-                samples,
-                until,
-                seed,
-            )?,
-            (Self::Acc(s), AnyModel::Acc(m)) => evaluate_with(
-                &s.learning()?,
-                &m.hypersurfaces(),
-                samples,
-                samples,
-                until,
-                seed,
-            )?,
-            (_, m) => return Err(self.model_mismatch(m)),
-        })
-    }
-
-    /// One closed-loop run with the learned rows of `model`, if any.
-    pub fn simulate(
-        &self,
-        model: Option<&AnyModel>,
-        opts: &SimOptions,
-    ) -> Result<RunRecord, AppError> {
-        if let Some(m) = model
-            && !matches!(
-                (self, m),
-                (Self::Robot(_), AnyModel::Robot(_))
-                    | (Self::Car(_), AnyModel::Car(_))
-                    | (Self::Acc(_), AnyModel::Acc(_))
-            )
-        {
-            return Err(self.model_mismatch(m));
-        }
-        match self {
-            Self::Robot(s) => {
-                let run = self.robot_run(s, model, opts)?;
-                Ok(RunRecord::of(
-                    &crate::systems::unicycle::Unicycle,
-                    &run.trajectory,
-                    run.summary(),
-                    crate::systems::unicycle::trajectory_csv(&run),
-                ))
-            }
-            Self::Car(s) => {
-                let surfaces = model.map(AnyModel::hypersurfaces);
-                let s = &car_with_model(s, model);
-                let (traj, report) = simulate_overtaking(s, surfaces.as_deref())?;
-                Ok(RunRecord::of(
-                    &crate::systems::unicycle::Unicycle,
-                    &traj,
-                    report.summary(),
-                    overtaking_csv(s, &traj),
-                ))
-            }
-            Self::Acc(s) => {
-                let (traj, summary) = acc_run(s, model)?;
-                let plant = s.plant();
-                let csv = crate::core::simulate::trajectory_csv(&plant.system, &traj, &[], &|_| {
-                    Vec::new()
-                });
-                Ok(RunRecord::of(&plant.system, &traj, summary, csv))
-            }
-        }
-    }
-
-    /// The robot run of `opts` (the scenario's start and destination unless given).
-    pub fn robot_run(
-        &self,
-        s: &Scenario,
-        model: Option<&AnyModel>,
-        opts: &SimOptions,
-    ) -> Result<RobotRun, AppError> {
-        let constraints = match model {
-            Some(AnyModel::Robot(m)) => vec![constraint_for(m, s)?],
-            _ => Vec::new(),
-        };
-        let spec = RobotRunSpec {
-            start: s.start,
-            destination: opts.destination.unwrap_or(s.destination),
-            seed: opts.seed,
-            relax_bounds: opts.relax_bounds,
-        };
-        Ok(crate::systems::unicycle::simulate(s, &constraints, &spec)?)
-    }
+    out
 }
 
-/// The overtaking scenario with the features of `model` (a car model), so
-/// that its rows are read as they were trained.
-pub fn car_with_model(s: &DrivingScenario, model: Option<&AnyModel>) -> DrivingScenario {
-    let mut s = s.clone();
-    if let Some(AnyModel::Car(m)) = model
-        && let Some(f) = CarFeatures::from_names(&m.features)
-    {
-        s.training.features = f;
+/// The learned rows of `surfaces` at each sample of `values` (its first obstacle).
+pub fn rows_of<L, const N: usize, const M: usize>(
+    problem: &L,
+    values: &[f64],
+    surfaces: &[Hypersurface],
+) -> Result<LearnedRows, AppError>
+where
+    L: LearningProblem<N, M>,
+{
+    let k = problem.sample_names().len();
+    let mut a = Vec::new();
+    let mut c = Vec::new();
+    for chunk in values.chunks_exact(k.max(1)) {
+        let sample = problem
+            .sample_from(chunk)
+            .ok_or_else(|| AppError::Input(format!("a state needs {k} numbers")))?;
+        let s = problem.situation(&sample);
+        let o = s
+            .obstacles
+            .first()
+            .ok_or_else(|| AppError::Input("the scenario places no obstacle".into()))?;
+        for h in surfaces {
+            let (row, _) = problem
+                .plant()
+                .learned_row(problem.features(), h, &s.x, s.t, o)
+                .map_err(|e: RowError| AppError::Control(e.into()))?;
+            a.extend_from_slice(&row.a);
+            c.push(row.c);
+        }
     }
-    s
+    Ok((a, c, M))
 }
 
-/// The ACC closed loop from the scenario's start, and its summary line.
-pub fn acc_run(
-    s: &AccScenario,
-    model: Option<&AnyModel>,
-) -> Result<(Trajectory<2, 1>, String), AppError> {
-    let problem = s.learning()?;
-    let learned = model.map(|m| Learned {
-        features: problem.features,
-        surfaces: m.hypersurfaces(),
-    });
-    let traj = s.run(&problem, learned.as_ref())?;
-    let end = traj.steps.last().map(|st| (st.t, st.state));
-    let min_gap = traj
-        .steps
-        .iter()
-        .map(|st| st.state[1])
-        .fold(f64::INFINITY, f64::min);
-    let summary = match (traj.infeasible_at, end) {
-        (Some(t), Some((_, x))) => format!(
-            "{}: QP infeasible at t = {t:.1} s at v = {:.3} m/s, z = {:.3} m (b = z - T v = {:.3} m; blocked by {}); min b {:.3} m",
-            traj.outcome().name(),
-            x[0],
-            x[1],
-            x[1] - s.headway * x[0],
-            traj.blocking
-                .iter()
-                .map(|r| r.to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
-            traj.min_clearance
-        ),
-        (None, Some((t, x))) => format!(
-            "{}: all QPs feasible to t = {t:.1} s; min b = z - T v {:.3} m, min gap {min_gap:.3} m; final v = {:.3} m/s, z = {:.3} m",
-            traj.outcome().name(),
-            traj.min_clearance,
-            x[0],
-            x[1]
-        ),
-        _ => "empty run".into(),
-    };
-    Ok((traj, summary))
+/// The error of a run option given to a system without them.
+pub fn no_run_options(scenario: &dyn SystemScenario, opts: &SimOptions) -> Result<(), AppError> {
+    let given = opts.destination.is_some()
+        || opts.relax_bounds
+        || opts.detour_clearance.is_some()
+        || opts.all_cases;
+    if given && !scenario.takes_run_options() {
+        return Err(AppError::Input(format!(
+            "--destination, --all-destinations, --relax-bounds and --detour-clearance apply to robot scenarios, not to `{}`",
+            scenario.name()
+        )));
+    }
+    Ok(())
+}
+
+/// Writes `contents` to `dir/name` atomically.
+pub fn write_file(dir: &Path, name: &str, contents: &[u8]) -> Result<(), AppError> {
+    crate::io::write_atomic(&dir.join(name), contents)?;
+    Ok(())
+}
+
+/// `value` as pretty JSON (the `summary.json` layout).
+pub fn pretty_json<T: Serialize>(value: &T) -> Result<String, AppError> {
+    serde_json::to_string_pretty(value).map_err(|e| AppError::Input(e.to_string()))
 }

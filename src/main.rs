@@ -1,24 +1,17 @@
 //! The `feasible` command line: parses and checks arguments, calls the library, prints.
 
-use std::io::{IsTerminal, Read};
-use std::path::{Path, PathBuf};
+use std::io::Read;
+use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Mutex;
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 
-use feasible::api::{AnyModel, AnyScenario, acc_run};
-use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
+use feasible::api::{Event, Model, MonteCarloOptions, SimOptions, SystemScenario};
+use feasible::io::parse_numeric_csv;
 use feasible::learn::{format_evaluation, format_table};
-use feasible::systems::car::run_overtaking;
-use feasible::systems::unicycle::figures::{
-    LabelledRun, controls_svg, runs_map_svg, training_scatter_svg,
-};
-use feasible::systems::unicycle::model::constraint_for;
-use feasible::systems::unicycle::{RobotLearning, RunSpec, Scenario, simulate, trajectory_csv};
+use feasible::report::progress::{EventLog, Reporter};
+use feasible::report::summary::summary_text;
 
 /// Learning feasibility constraints for control barrier functions (Xiao, Cassandras, Belta, ECC 2023).
 ///
@@ -210,21 +203,7 @@ struct LabelArgs {
 }
 
 fn parse_features(s: &str) -> Result<String, String> {
-    use feasible::systems::car::CarFeatures;
-    use feasible::systems::unicycle::RobotFeatures;
-    if let Some(f) = RobotFeatures::from_key(s) {
-        return Ok(f.key().to_owned());
-    }
-    if let Some(f) = CarFeatures::from_key(s) {
-        return Ok(f.key().to_owned());
-    }
-    let robot: Vec<&str> = RobotFeatures::ALL.iter().map(|f| f.key()).collect();
-    let car: Vec<&str> = CarFeatures::ALL.iter().map(|f| f.key()).collect();
-    Err(format!(
-        "unknown features `{s}`: expected `paper` or, for robot scenarios, one of {}; for overtaking, one of {}",
-        robot.join(", "),
-        car.join(", ")
-    ))
+    feasible::api::feature_key(s).map(str::to_owned)
 }
 
 fn parse_point(s: &str) -> Result<[f64; 2], String> {
@@ -248,93 +227,7 @@ fn parse_point(s: &str) -> Result<[f64; 2], String> {
     Ok(p)
 }
 
-fn write_file(dir: &Path, name: &str, contents: &[u8]) -> Result<()> {
-    write_atomic(&dir.join(name), contents)?;
-    Ok(())
-}
-
-/// Progress of long work: a bar on a terminal, else one line per stage on
-/// stderr with the elapsed time (so logs of piped runs show where time goes).
-struct Reporter {
-    bar: Option<ProgressBar>,
-    t0: Instant,
-    last: Mutex<String>,
-    quiet: bool,
-}
-
-impl Reporter {
-    fn new(what: &str, quiet: bool) -> Self {
-        let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
-            let bar = ProgressBar::new(0);
-            bar.set_style(
-                ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed})")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar())
-                    .progress_chars("=> "),
-            );
-            bar.set_prefix(what.to_owned());
-            bar.enable_steady_tick(std::time::Duration::from_millis(200));
-            bar
-        });
-        Self {
-            bar,
-            t0: Instant::now(),
-            last: Mutex::new(String::new()),
-            quiet,
-        }
-    }
-
-    /// Stage `phase`, `done` of `total` steps (`total` 0: unknown).
-    fn tick(&self, phase: &str, done: usize, total: usize) {
-        if let Some(bar) = &self.bar {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            bar.set_message(phase.to_owned());
-            return;
-        }
-        if self.quiet {
-            return;
-        }
-        let mut last = self.last.lock().unwrap_or_else(|e| e.into_inner());
-        if *last != phase {
-            let of = if total > 0 {
-                format!(" [{}/{total}]", done + 1)
-            } else {
-                String::new()
-            };
-            eprintln!("[{:7.1} s]{of} {phase}", self.t0.elapsed().as_secs_f64());
-            *last = phase.to_owned();
-        }
-    }
-
-    /// `done` of `total` items finished (episodes, runs): a line every tenth.
-    fn count(&self, what: &str, done: usize, total: usize) {
-        if let Some(bar) = &self.bar {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-            bar.set_message(what.to_owned());
-            return;
-        }
-        let step = (total / 10).max(1);
-        if !self.quiet && (done.is_multiple_of(step) || done == total) {
-            eprintln!(
-                "[{:7.1} s] {done}/{total} {what}",
-                self.t0.elapsed().as_secs_f64()
-            );
-        }
-    }
-
-    fn finish(&self) {
-        if let Some(bar) = &self.bar {
-            bar.finish_and_clear();
-        }
-    }
-
-    fn elapsed(&self) -> f64 {
-        self.t0.elapsed().as_secs_f64()
-    }
-}
-
-fn load_model(scenario: &AnyScenario, path: &Option<String>) -> Result<Option<AnyModel>> {
+fn load_model(scenario: &dyn SystemScenario, path: &Option<String>) -> Result<Option<Model>> {
     Ok(match path {
         Some(p) => Some(scenario.load_model(p)?),
         None => None,
@@ -342,8 +235,8 @@ fn load_model(scenario: &AnyScenario, path: &Option<String>) -> Result<Option<An
 }
 
 /// Loads a scenario and prints its warnings on stderr.
-fn load_scenario(name: &str) -> Result<AnyScenario> {
-    let scenario = AnyScenario::load(name)?;
+fn load_scenario(name: &str) -> Result<Box<dyn SystemScenario>> {
+    let scenario = feasible::api::load(name)?;
     for w in scenario.warnings() {
         eprintln!("warning: {w}");
     }
@@ -352,173 +245,22 @@ fn load_scenario(name: &str) -> Result<AnyScenario> {
 
 fn run_simulate(args: SimulateArgs) -> Result<()> {
     let scenario = load_scenario(&args.scenario)?;
-    let model = load_model(&scenario, &args.constraint)?;
-    if let AnyScenario::Robot(robot) = &scenario {
-        return run_simulate_robot(&args, robot, model.as_ref());
-    }
-    if args.all_destinations
-        || args.destination.is_some()
-        || args.relax_bounds
-        || args.detour_clearance.is_some()
-    {
-        bail!(
-            "--destination, --all-destinations, --relax-bounds and --detour-clearance apply to robot scenarios, not to `{}`",
-            scenario.name()
-        );
-    }
-    match &scenario {
-        AnyScenario::Car(car) => {
-            let surfaces = model.as_ref().map(AnyModel::hypersurfaces);
-            let car = feasible::api::car_with_model(car, model.as_ref());
-            let report = run_overtaking(&car, surfaces.as_deref(), &args.out)?;
-            write_file(
-                &args.out,
-                "summary.json",
-                serde_json::to_string_pretty(&report)?.as_bytes(),
-            )?;
-            println!("{}", report.summary());
-        }
-        AnyScenario::Acc(acc) => {
-            let (traj, summary) = acc_run(acc, model.as_ref())?;
-            create_dir(&args.out)?;
-            let plant = acc.plant();
-            let csv = feasible::core::simulate::trajectory_csv(&plant.system, &traj, &[], &|_| {
-                Vec::new()
-            });
-            write_file(&args.out, "trajectory.csv", csv.as_bytes())?;
-            let svg = feasible::systems::acc::figures::acc_run_svg(acc, &traj, model.is_some())?;
-            write_file(&args.out, "trajectory.svg", svg.as_bytes())?;
-            write_file(
-                &args.out,
-                "summary.json",
-                serde_json::to_string_pretty(&traj.run_summary())?.as_bytes(),
-            )?;
-            println!("{summary}");
-        }
-        AnyScenario::Robot(_) => {}
-    }
-    Ok(())
-}
-
-fn run_simulate_robot(
-    args: &SimulateArgs,
-    robot: &Scenario,
-    model: Option<&AnyModel>,
-) -> Result<()> {
-    let mut scenario = robot.clone();
-    if let Some(w) = args.detour_clearance {
-        scenario.closed_loop.detour_clearance = (w != 0.0).then_some(w);
-        scenario.validate()?;
-    }
-    let constraints = match model {
-        Some(AnyModel::Robot(m)) => vec![constraint_for(m, &scenario)?],
-        Some(m) => bail!("{} is {}, not a robot model", scenario.name, m.kind()),
-        None => Vec::new(),
+    let model = load_model(&*scenario, &args.constraint)?;
+    let opts = SimOptions {
+        destination: args.destination,
+        seed: args.seed,
+        relax_bounds: args.relax_bounds,
+        detour_clearance: args.detour_clearance,
+        all_cases: args.all_destinations,
     };
-    if !constraints.is_empty() {
-        for w in feasible::systems::unicycle::model::uncovered(&scenario, &constraints) {
-            eprintln!("warning: {w}");
-        }
+    feasible::api::no_run_options(&*scenario, &opts)?;
+    let report = scenario.simulate_to(model.as_ref(), &opts, Some(&args.out))?;
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
     }
-    let controller_name = if constraints.is_empty() {
-        "plain CBF-CLF-QP"
-    } else {
-        "with learned feasibility constraint"
-    };
-    if args.all_destinations && args.destination.is_some() {
-        bail!("--destination and --all-destinations exclude each other");
+    for line in &report.lines {
+        println!("{line}");
     }
-    let cases: Vec<(String, [f64; 4], [f64; 2])> = if args.all_destinations {
-        if scenario.cases.is_empty() {
-            bail!(
-                "scenario `{}` has no [[cases]] for --all-destinations",
-                scenario.name
-            );
-        }
-        scenario
-            .cases
-            .iter()
-            .map(|c| (c.name.clone(), scenario.case_start(c), c.destination))
-            .collect()
-    } else {
-        let d = args.destination.unwrap_or(scenario.destination);
-        vec![(format!("({}, {})", d[0], d[1]), scenario.start, d)]
-    };
-    let mut trajectories = Vec::new();
-    for (name, start, destination) in &cases {
-        let spec = RunSpec {
-            start: *start,
-            destination: *destination,
-            seed: args.seed,
-            relax_bounds: args.relax_bounds,
-        };
-        trajectories.push((name.clone(), simulate(&scenario, &constraints, &spec)?));
-    }
-    create_dir(&args.out)?;
-    let runs: Vec<LabelledRun<'_>> = trajectories
-        .iter()
-        .map(|(label, t)| LabelledRun {
-            label: label.clone(),
-            trajectory: t,
-        })
-        .collect();
-    let title = format!("{}: {controller_name}, seed {}", scenario.name, args.seed);
-    if args.all_destinations {
-        let mut table = String::from(
-            "case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance,outcome\n",
-        );
-        for (name, t) in &trajectories {
-            let csv_name = format!("trajectory_{name}.csv");
-            write_file(&args.out, &csv_name, trajectory_csv(t).as_bytes())?;
-            table.push_str(&format!(
-                "{name},{},{},{},{},{},{},{},{},{}\n",
-                t.destination[0],
-                t.destination[1],
-                t.infeasible_at.is_none(),
-                t.infeasible_at.map(|v| v.to_string()).unwrap_or_default(),
-                t.min_clearance,
-                t.arrival_time.is_some(),
-                t.arrival_time.map(|v| v.to_string()).unwrap_or_default(),
-                t.final_distance,
-                t.outcome().name()
-            ));
-            println!("{name}: {}", t.summary());
-        }
-        write_file(&args.out, "outcomes.csv", table.as_bytes())?;
-        let facts: Vec<serde_json::Value> = trajectories
-            .iter()
-            .map(|(name, t)| serde_json::json!({ "case": name, "summary": t.run_summary() }))
-            .collect();
-        write_file(
-            &args.out,
-            "summary.json",
-            serde_json::to_string_pretty(&serde_json::json!({ "cases": facts }))?.as_bytes(),
-        )?;
-        let ok = trajectories.iter().filter(|(_, t)| t.succeeded()).count();
-        println!(
-            "{ok}/{} cases feasible, clear and arrived",
-            trajectories.len()
-        );
-    } else {
-        let run = &trajectories[0].1;
-        write_file(&args.out, "trajectory.csv", trajectory_csv(run).as_bytes())?;
-        write_file(
-            &args.out,
-            "summary.json",
-            serde_json::to_string_pretty(&run.run_summary())?.as_bytes(),
-        )?;
-        println!("{}", run.summary());
-    }
-    write_file(
-        &args.out,
-        "trajectory.svg",
-        runs_map_svg(&scenario, &title, &runs)?.as_bytes(),
-    )?;
-    write_file(
-        &args.out,
-        "controls.svg",
-        controls_svg(&scenario, &title, &runs, args.relax_bounds)?.as_bytes(),
-    )?;
     Ok(())
 }
 
@@ -527,7 +269,7 @@ fn run_label(args: LabelArgs) -> Result<()> {
         bail!("--horizon must be in 1..=1000000, got {}", args.horizon);
     }
     let scenario = load_scenario(&args.scenario)?;
-    let model = load_model(&scenario, &args.constraint)?;
+    let model = load_model(&*scenario, &args.constraint)?;
     let (text, name) = match &args.input {
         Some(p) => (
             std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
@@ -557,7 +299,7 @@ fn run_label(args: LabelArgs) -> Result<()> {
 fn run_train(args: TrainArgs) -> Result<()> {
     let pool = thread_pool(args.threads)?;
     let scenario = load_scenario(&args.scenario)?;
-    if args.figures.is_some() && !matches!(scenario, AnyScenario::Robot(_)) {
+    if args.figures.is_some() && !scenario.has_training_figures() {
         bail!(
             "--figures applies to robot scenarios, not to `{}`",
             scenario.name()
@@ -580,21 +322,8 @@ fn run_train(args: TrainArgs) -> Result<()> {
         reporter.elapsed()
     );
     model.save(&args.out)?;
-    if let (Some(dir), AnyScenario::Robot(robot), Some(samples)) =
-        (&args.figures, &scenario, &trained.robot_samples)
-    {
-        create_dir(dir)?;
-        let setting = RobotLearning::from_scenario(robot, None)?;
-        for (k, samples) in samples.iter().enumerate() {
-            let svg = training_scatter_svg(
-                &format!("{}: training samples, iteration {}", robot.name, k + 1),
-                setting.reference,
-                setting.disks(),
-                robot.sensor.margin,
-                samples,
-            )?;
-            write_file(dir, &format!("training_iter{}.svg", k + 1), svg.as_bytes())?;
-        }
+    if let Some(dir) = &args.figures {
+        scenario.write_training_figures(&trained, dir)?;
     }
     println!("model written to {}", args.out.display());
     Ok(())
@@ -638,248 +367,37 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     let reporter = Reporter::new("reproduce", false);
     let r = feasible::report::reproduce::reproduce(&opts, &|phase| reporter.tick(phase, 0, 0))?;
     reporter.finish();
-    println!("Table I (robot-regular):");
-    print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
-    println!(
-        "Table I with {} features (our default):",
-        r.regular_default.features
-    );
-    print!(
-        "{}",
-        format_table(&r.regular_default.table, &r.regular_default.evaluation)
-    );
-    println!("Table II (robot-irregular):");
-    print!(
-        "{}",
-        format_table(&r.irregular.table, &r.irregular.evaluation)
-    );
-    println!(
-        "Table II with {} features (our default):",
-        r.irregular_default.features
-    );
-    print!(
-        "{}",
-        format_table(&r.irregular_default.table, &r.irregular_default.evaluation)
-    );
-    for c in feasible::report::reproduce::summarize(&r.outcomes) {
-        println!(
-            "{} {}: {}/{} runs feasible, clear and arrived; {} with an infeasible QP",
-            c.scenario, c.controller, c.succeeded, c.runs, c.infeasible
-        );
-    }
-    println!(
-        "report: {} ({:.1} s)",
-        args.out.join("report.html").display(),
-        r.seconds
-    );
+    print!("{}", summary_text(&r, &args.out));
     Ok(())
 }
 
 fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
-    use feasible::systems::unicycle::montecarlo as mc;
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    if !(args.braking_gain.is_finite() && args.braking_gain > 0.0) {
-        bail!("--braking-gain must be a positive number");
-    }
-    if !args.export_episode.is_empty() && args.out.is_none() {
-        bail!("--export-episode needs --out DIR");
-    }
-    if let Some(&k) = args.export_episode.iter().find(|&&k| k >= args.episodes) {
-        bail!(
-            "--export-episode {k}: the run has episodes 0..{}",
-            args.episodes
-        );
-    }
-    if args.grid_samples == 0 {
-        bail!("--grid-samples must be at least 1");
-    }
+    let opts = MonteCarloOptions {
+        constraints: args.constraint,
+        export_episodes: args.export_episode,
+        mix: args.mix,
+        episodes: args.episodes,
+        seed: args.seed,
+        out: args.out,
+        braking_gain: args.braking_gain,
+        grid_samples: args.grid_samples,
+        quiet: args.json,
+    };
+    opts.validate()?;
     let pool = thread_pool(args.threads)?;
-    let any = load_scenario(&args.scenario)?;
-    let AnyScenario::Robot(scenario) = &any else {
-        bail!(
-            "montecarlo draws random maps of disk obstacles: it needs a robot scenario, not `{}`",
-            any.name()
+    let scenario = load_scenario(&args.scenario)?;
+    let log = EventLog::new(args.json);
+    let events = |e: Event<'_>| log.handle(e);
+    let report = pool.install(|| scenario.montecarlo(&opts, &events))?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({ "controllers": report.controllers })
         );
-    };
-    let base: &Scenario = scenario;
-    let mut sources = vec![base.clone()];
-    let mixed;
-    let scenario: &Scenario = match &args.mix {
-        Some(name) => {
-            let AnyScenario::Robot(other) = load_scenario(name)? else {
-                bail!("--mix needs a robot scenario, not `{name}`");
-            };
-            mixed = mc::mix_types(base, &other);
-            sources.push(*other);
-            &mixed
-        }
-        None => base,
-    };
-    let quiet = args.json;
-    pool.install(|| -> Result<()> {
-        let mut controllers = vec![mc::ControllerSpec::plain(scenario)];
-        if args.constraint.is_empty() {
-            let mut constraints = Vec::new();
-            for source in &sources {
-                let reporter = Reporter::new(&format!("train {}", source.name), quiet);
-                let c = mc::train_constraint(source, scenario, 1, &|p, d, t| {
-                    reporter.tick(p, d, t)
-                })
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
-                reporter.finish();
-                constraints.push(c);
-            }
-            let names: Vec<String> = constraints
-                .iter()
-                .map(|c| c.features.key().to_owned())
-                .collect();
-            controllers.push(mc::ControllerSpec::learned(
-                scenario,
-                &format!("learned {} (trained in-process, seed 1)", names.join("+")),
-                constraints,
-            ));
-        } else {
-            for group in &args.constraint {
-                let mut constraints = Vec::new();
-                let (mut keys, mut stems) = (Vec::new(), Vec::new());
-                for path in group.split(',').filter(|p| !p.is_empty()) {
-                    let Some(AnyModel::Robot(model)) =
-                        load_model(&any, &Some(path.to_owned()))?
-                    else {
-                        bail!("{path}: not a robot model");
-                    };
-                    keys.push(
-                        feasible::systems::unicycle::model::model_features(&model)
-                            .key()
-                            .to_owned(),
-                    );
-                    stems.push(
-                        Path::new(path)
-                            .file_stem()
-                            .map(|s| s.to_string_lossy().into_owned())
-                            .unwrap_or_else(|| path.to_owned()),
-                    );
-                    let c = constraint_for(&model, scenario)?;
-                    if constraints
-                        .iter()
-                        .any(|d: &feasible::systems::unicycle::TypeConstraint| {
-                            d.type_index == c.type_index
-                        })
-                    {
-                        bail!("--constraint {group}: two models for one obstacle type");
-                    }
-                    constraints.push(c);
-                }
-                let controller = mc::ControllerSpec::learned(
-                    scenario,
-                    &format!("learned {} ({})", keys.join("+"), stems.join("+")),
-                    constraints,
-                );
-                for (k, t) in scenario.types.iter().enumerate() {
-                    if !controller.constraints.iter().any(|c| c.type_index == k) {
-                        eprintln!(
-                            "warning: {}: no model for type `{}`: its obstacles get no learned row",
-                            controller.name, t.name
-                        );
-                    }
-                }
-                controllers.push(controller);
-            }
-        }
-        controllers.push(mc::ControllerSpec::braking(scenario, args.braking_gain));
-        let grid = mc::gain_grid(
-            scenario,
-            mc::DEFAULT_P1,
-            mc::DEFAULT_P2,
-            args.grid_samples,
-            args.seed,
-        )?;
-        if !quiet {
-            eprintln!(
-                "gain grid (training band, horizon 1, {} samples):",
-                args.grid_samples
-            );
-            for g in &grid {
-                eprintln!(
-                    "  p1={:<4} p2={:<4} admissible {:>6}  infeasible {:>5}  rate {:.4}  inadmissible-or-infeasible {:.4}",
-                    g.p1,
-                    g.p2,
-                    g.admissible,
-                    g.infeasible,
-                    g.rate(),
-                    g.failure_share()
-                );
-            }
-        }
-        for (criterion, why) in [
-            (mc::GainCriterion::Rate, "by-rate"),
-            (mc::GainCriterion::FailureShare, "by-failure-share"),
-        ] {
-            if let Some(best) = mc::best_gains(&grid, criterion) {
-                controllers.push(mc::ControllerSpec::gains(scenario, best.p1, best.p2, why));
-            }
-        }
-        let settings = mc::MonteCarloSettings {
-            episodes: args.episodes,
-            seed: args.seed,
-            map: mc::MapSpec::for_scenario(scenario),
-        };
-        let bar = Reporter::new("episodes", quiet);
-        let done = std::sync::atomic::AtomicUsize::new(0);
-        let result = mc::run(scenario, &controllers, &settings, &|| {
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            bar.count("episodes", k, args.episodes);
-        })?;
-        bar.finish();
-        if let Some(dir) = &args.out {
-            create_dir(dir)?;
-            write_file(
-                dir,
-                "episodes.csv",
-                mc::episodes_csv(&result, &controllers).as_bytes(),
-            )?;
-            for &k in &args.export_episode {
-                let Some(ep) = result.episodes.get(k) else {
-                    bail!(
-                        "--export-episode {k}: the run has episodes 0..{}",
-                        result.episodes.len()
-                    );
-                };
-                write_file(
-                    dir,
-                    &format!("episode_{k}.toml"),
-                    ep.to_toml(scenario)?.as_bytes(),
-                )?;
-            }
-            let picked = mc::sample_episodes(&result, 9);
-            let svg = mc::montecarlo_svg(scenario, &controllers, &result, &picked)?;
-            write_file(dir, "montecarlo.svg", svg.as_bytes())?;
-        }
-        if args.json {
-            println!("{}", serde_json::json!({ "controllers": result.summaries }));
-        } else {
-            let mix = args
-                .mix
-                .as_ref()
-                .map(|m| format!(" (types mixed with {m}'s)"))
-                .unwrap_or_default();
-            println!(
-                "{}{mix}: {} episodes, seed {}",
-                scenario.name, args.episodes, args.seed
-            );
-            print!("{}", mc::format_summaries(&result.summaries));
-            if let Some(dir) = &args.out {
-                println!(
-                    "written: {}, {}",
-                    dir.join("montecarlo.svg").display(),
-                    dir.join("episodes.csv").display()
-                );
-            }
-        }
-        Ok(())
-    })
+    } else {
+        print!("{}", report.text);
+    }
+    Ok(())
 }
 
 fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {

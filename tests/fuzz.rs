@@ -10,9 +10,11 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use feasible::api::{AnyScenario, SimOptions};
+use feasible::api::{SimOptions, SystemScenario, from_toml};
 use feasible::io::parse_numeric_csv;
 use feasible::systems::BUILTIN;
+use feasible::systems::acc::AccScenario;
+use feasible::systems::car::DrivingScenario;
 use feasible::systems::unicycle::model::{RobotModel, constraint_for};
 use feasible::systems::unicycle::{RunSpec, Scenario, simulate};
 use proptest::prelude::*;
@@ -126,20 +128,29 @@ fn mutate(text: &str, picks: &[(usize, f64)]) -> String {
 }
 
 /// A loaded scenario validates again (robot), and a short run returns without a NaN.
-fn check_loaded(s: &AnyScenario) -> Result<(), TestCaseError> {
-    let mut short = s.clone();
-    match &mut short {
-        AnyScenario::Robot(r) => {
-            prop_assert!(r.validate().is_ok());
-            r.t_f = (30.0 * r.dt).min(r.t_f);
-        }
-        AnyScenario::Car(c) => {
-            prop_assert!(c.validate().is_ok());
-            c.t_f = (30.0 * c.dt).min(c.t_f);
-            c.snapshots.retain(|t| *t <= c.t_f);
-        }
-        AnyScenario::Acc(a) => a.t_f = (30.0 * a.dt).min(a.t_f),
-    }
+fn check_loaded(s: &dyn SystemScenario) -> Result<(), TestCaseError> {
+    let any = s.as_any();
+    let short: Box<dyn SystemScenario> = if let Some(r) = any.downcast_ref::<Scenario>() {
+        let mut r = r.clone();
+        prop_assert!(r.validate().is_ok());
+        r.t_f = (30.0 * r.dt).min(r.t_f);
+        Box::new(r)
+    } else if let Some(c) = any.downcast_ref::<DrivingScenario>() {
+        let mut c = c.clone();
+        prop_assert!(c.validate().is_ok());
+        c.t_f = (30.0 * c.dt).min(c.t_f);
+        c.snapshots.retain(|t| *t <= c.t_f);
+        Box::new(c)
+    } else if let Some(a) = any.downcast_ref::<AccScenario>() {
+        let mut a = a.clone();
+        a.t_f = (30.0 * a.dt).min(a.t_f);
+        Box::new(a)
+    } else {
+        return Err(TestCaseError::fail(format!(
+            "unknown system `{}`",
+            s.entry().key
+        )));
+    };
     if let Ok(run) = short.simulate(None, &SimOptions::default()) {
         prop_assert!(!run.csv.contains("NaN"), "{}", run.csv);
         prop_assert!(run.states.iter().all(|v| v.is_finite()));
@@ -152,12 +163,12 @@ proptest! {
 
     #[test]
     fn scenario_from_arbitrary_text_never_panics(text in any::<String>()) {
-        let _ = AnyScenario::from_toml(&text, "fuzz.toml");
+        let _ = from_toml(&text, "fuzz.toml");
     }
 
     #[test]
     fn scenario_from_arbitrary_bytes_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
-        let _ = AnyScenario::from_toml(&String::from_utf8_lossy(&bytes), "fuzz.toml");
+        let _ = from_toml(&String::from_utf8_lossy(&bytes), "fuzz.toml");
     }
 
     #[test]
@@ -199,11 +210,11 @@ proptest! {
         picks in proptest::collection::vec((any::<usize>(), nasty_float()), 1..6),
     ) {
         let text = mutate(BUILTIN[which].toml, &picks);
-        if let Ok(s) = AnyScenario::from_toml(&text, "mutated.toml") {
+        if let Ok(s) = from_toml(&text, "mutated.toml") {
             if std::env::var_os("FUZZ_STATS").is_some() {
                 eprintln!("FUZZ_STATS loaded");
             }
-            check_loaded(&s)?;
+            check_loaded(&*s)?;
         }
     }
 
@@ -229,8 +240,8 @@ proptest! {
                 _ => lines.truncate(a),
             }
         }
-        if let Ok(s) = AnyScenario::from_toml(&lines.join("\n"), "edited.toml") {
-            check_loaded(&s)?;
+        if let Ok(s) = from_toml(&lines.join("\n"), "edited.toml") {
+            check_loaded(&*s)?;
         }
     }
 
@@ -302,8 +313,8 @@ fn corpus_files_load_or_fail_as_named() {
         let text = std::fs::read_to_string(&path).unwrap();
         let shown = path.display().to_string();
         let result: Result<(), String> = match path.extension().and_then(|e| e.to_str()) {
-            Some("toml") => AnyScenario::load(&shown)
-                .map(|s| check_loaded(&s).unwrap())
+            Some("toml") => feasible::api::load(&shown)
+                .map(|s| check_loaded(&*s).unwrap())
                 .map_err(|e| e.to_string()),
             Some("json") => feasible::systems::unicycle::model::load_model(&shown, "test")
                 .map(drop)

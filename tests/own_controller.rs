@@ -4,33 +4,33 @@
 //! central difference of `H` along the exact step, for the default model of
 //! each robot scenario.
 
-use feasible::api::{AnyModel, AnyScenario};
+use feasible::api::Model;
 use feasible::core::learned::MAX_FEATURES;
 use feasible::systems::unicycle::model::{learned_rows_at, model_features};
 use feasible::systems::unicycle::plant::RobotObstacle;
+use feasible::systems::unicycle::scenario::ObstacleType;
 use feasible::systems::unicycle::scenario::type_disks_at;
 use feasible::systems::unicycle::unicycle_exact_step;
 
 #[test]
 fn rows_from_a_model_file_are_the_time_derivative_of_h() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = AnyScenario::load("robot-regular").unwrap();
+    let scenario = feasible::api::load("robot-regular").unwrap();
     let trained = scenario.train(None, 3, None, &|_, _, _| {}).unwrap();
     let path = dir.path().join("regular.json");
     trained.model.save(&path).unwrap();
-    let AnyModel::Robot(model) = AnyModel::load(path.to_str().unwrap()).unwrap() else {
-        panic!("a robot model");
-    };
+    let loaded = Model::load(path.to_str().unwrap()).unwrap();
+    let model = loaded.file::<ObstacleType>().expect("a robot model");
     let at = [32.0, 25.0];
     let obstacle = RobotObstacle::new(at, type_disks_at(&model.obstacle_type, at), 0);
-    let features = model_features(&model);
+    let features = model_features(model);
     let d = features.dim();
     for (state, u) in [
         ([20.0, 30.0, 0.3, 1.5], [0.1, -0.2]),
         ([41.0, 20.0, 2.5, 0.7], [-0.2, 0.5]),
         ([30.0, 12.0, -1.2, 2.0], [0.05, 0.0]),
     ] {
-        let rows = learned_rows_at(&model, at, &state);
+        let rows = learned_rows_at(model, at, &state);
         assert_eq!(rows.len(), model.surfaces.len());
         for ((row, h), surface) in rows.iter().zip(&model.surfaces) {
             let h_at = |s: &[f64; 4]| {

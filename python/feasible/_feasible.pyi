@@ -95,9 +95,29 @@ class Scenario:
         seed: Optional[int] = 0,
         relax_bounds: bool = False,
         detour_clearance: Optional[float] = None,
-    ) -> "Trajectory":
+        all_cases: bool = False,
+        out: Optional[_Path] = None,
+    ) -> Union["Trajectory", Dict[str, "Trajectory"]]:
         """One closed-loop run (``feasible simulate``); robot options: ``destination``,
-        sensor ``seed``, ``relax_bounds``, ``detour_clearance``."""
+        sensor ``seed``, ``relax_bounds``, ``detour_clearance``, ``all_cases`` (every
+        test case, ``--all-destinations``: returns a dict case -> ``Trajectory``).
+        With ``out``, writes the files ``feasible simulate --out OUT`` writes."""
+    def montecarlo(
+        self,
+        constraints: Optional[List[Union[_Path, List[_Path]]]] = None,
+        episodes: Optional[int] = 1000,
+        seed: Optional[int] = 1,
+        mix: Optional[str] = None,
+        out: Optional[_Path] = None,
+        export_episodes: Optional[List[int]] = None,
+        braking_gain: float = 1.0,
+        grid_samples: Optional[int] = 10000,
+        progress: Union[bool, None, Callable[[str, int, int], object]] = False,
+        threads: Optional[int] = None,
+    ) -> Dict[str, Any]:
+        """The random-map study (``feasible montecarlo``, robot scenarios): returns
+        ``{"controllers": [...], "table": str}``; with ``out`` writes ``episodes.csv``,
+        ``montecarlo.svg`` and the ``export_episodes`` as scenario files."""
 
 class Model:
     """A trained model file (``feasible-model/1``) of any system."""

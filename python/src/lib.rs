@@ -28,19 +28,14 @@ use pyo3::exceptions::{
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList, PyTuple};
 
-use feasible::api::{AnyModel, AnyScenario, AppError, RunRecord, SimOptions};
-use feasible::core::controller::{ControlError, RowError};
-use feasible::core::learned::{Hypersurface, MAX_FEATURES};
-use feasible::core::plant::Plant;
+use feasible::api::{
+    AppError, Event, Model as AnyModel, MonteCarloOptions, RunRecord, SimOptions, SystemScenario,
+};
+use feasible::core::controller::ControlError;
 use feasible::core::qp::{QpError, QpProblem, QpSettings, QpSolver, QpStatus};
 use feasible::learn::feedback::LearnError;
 use feasible::learn::model::ModelError;
-use feasible::learn::problem::{LearningProblem, request_cancel, reset_cancel, sample_features};
-use feasible::systems::car::CarLearning;
-use feasible::systems::unicycle::model::{RobotModel, constraint_for, model_features};
-use feasible::systems::unicycle::plant::RobotObstacle;
-use feasible::systems::unicycle::scenario::type_disks_at;
-use feasible::systems::unicycle::{RobotLearning, Scenario as RobotScenario};
+use feasible::learn::problem::{request_cancel, reset_cancel};
 use feasible::systems::{BUILTIN, builtin_names, closest_builtin};
 
 // ---------------------------------------------------------------------------
@@ -66,7 +61,8 @@ fn py_err(e: AppError) -> PyErr {
             }
         }
         AppError::Sim(_)
-        | AppError::CarRun(_)
+        | AppError::Run(_)
+        | AppError::Io(_)
         | AppError::Control(ControlError::Qp(_))
         | AppError::Learn(LearnError::Svm(_))
         | AppError::Learn(LearnError::Control(ControlError::Qp(_))) => PyRuntimeError::new_err(msg),
@@ -390,6 +386,17 @@ fn to_py<'py, S: serde::Serialize>(py: Python<'py>, v: &S) -> PyResult<Bound<'py
     py.import("json")?.call_method1("loads", (text,))
 }
 
+/// Each of `warnings` as a Python `UserWarning`.
+fn warn_all(py: Python<'_>, warnings: &[String]) -> PyResult<()> {
+    let category = py.get_type::<pyo3::exceptions::PyUserWarning>();
+    for w in warnings {
+        let msg = std::ffi::CString::new(w.as_str())
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        PyErr::warn(py, &category, &msg, 1)?;
+    }
+    Ok(())
+}
+
 fn path_str(p: &std::path::Path) -> String {
     p.to_string_lossy().into_owned()
 }
@@ -404,12 +411,12 @@ fn path_str(p: &std::path::Path) -> String {
 /// out-of-range numbers are rejected with a ``ValueError`` naming the field.
 #[pyclass(frozen, module = "feasible")]
 struct Scenario {
-    inner: Arc<AnyScenario>,
+    inner: Arc<dyn SystemScenario>,
 }
 
 impl Scenario {
-    fn wrap(s: AnyScenario) -> Self {
-        Self { inner: Arc::new(s) }
+    fn wrap(s: Box<dyn SystemScenario>) -> Self {
+        Self { inner: s.into() }
     }
 
     /// The model argument: a `Model`, or the path of a model file (loaded
@@ -451,7 +458,7 @@ impl Scenario {
                 builtin_names()
             )));
         }
-        AnyScenario::load(name).map(Self::wrap).map_err(py_err)
+        feasible::api::load(name).map(Self::wrap).map_err(py_err)
     }
 
     /// The scenario in the TOML file at ``path`` (its system from the
@@ -467,7 +474,7 @@ impl Scenario {
                 PyOSError::new_err(format!("{name}: {e}"))
             }
         })?;
-        AnyScenario::from_toml(&text, &name)
+        feasible::api::from_toml(&text, &name)
             .map(Self::wrap)
             .map_err(py_err)
     }
@@ -476,7 +483,7 @@ impl Scenario {
     #[staticmethod]
     #[pyo3(signature = (text, name = "<string>"))]
     fn from_toml(text: &str, name: &str) -> PyResult<Self> {
-        AnyScenario::from_toml(text, name)
+        feasible::api::from_toml(text, name)
             .map(Self::wrap)
             .map_err(py_err)
     }
@@ -490,7 +497,7 @@ impl Scenario {
     /// Its system: ``"unicycle"``, ``"car"`` or ``"acc"``.
     #[getter]
     fn system(&self) -> &'static str {
-        self.inner.system().key()
+        self.inner.entry().key
     }
 
     /// Names of the coordinates of a labelled state (the columns of
@@ -510,15 +517,7 @@ impl Scenario {
     /// The default label horizon of the scenario's learning problem.
     #[getter]
     fn horizon(&self) -> PyResult<usize> {
-        Ok(match &*self.inner {
-            AnyScenario::Robot(s) => {
-                RobotLearning::from_scenario(s, None)
-                    .map_err(|e| py_err(e.into()))?
-                    .horizon
-            }
-            AnyScenario::Car(s) => CarLearning::new(s).horizon(),
-            AnyScenario::Acc(s) => s.horizon,
-        })
+        self.inner.horizon().map_err(py_err)
     }
 
     /// Robot scenarios: the obstacles of the map, each a dict ``{"label",
@@ -527,54 +526,35 @@ impl Scenario {
     #[getter]
     fn obstacles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
         let list = PyList::empty(py);
-        if let AnyScenario::Robot(s) = &*self.inner {
-            for (i, o) in s.obstacles.iter().enumerate() {
-                let d = PyDict::new(py);
-                d.set_item("label", &o.label)?;
-                d.set_item("type", &o.type_name)?;
-                let disks: Vec<(f64, f64, f64)> = s
-                    .obstacle_disks(i)
-                    .iter()
-                    .map(|k| (k.center[0], k.center[1], k.radius))
-                    .collect();
-                d.set_item("disks", disks)?;
-                list.append(d)?;
-            }
+        for o in self.inner.obstacles() {
+            let d = PyDict::new(py);
+            d.set_item("label", &o.label)?;
+            d.set_item("type", &o.type_name)?;
+            d.set_item("disks", o.disks)?;
+            list.append(d)?;
         }
         Ok(list)
     }
 
     /// Robot scenarios: the start state ``(x, y, theta, v)``; ``None`` for the other systems.
     #[getter]
-    fn start(&self) -> Option<(f64, f64, f64, f64)> {
-        match &*self.inner {
-            AnyScenario::Robot(s) => Some((s.start[0], s.start[1], s.start[2], s.start[3])),
-            _ => None,
-        }
+    fn start<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, PyTuple>>> {
+        self.inner.start().map(|s| PyTuple::new(py, s)).transpose()
     }
 
     /// Robot scenarios: the destination ``(x, y)``; ``None`` for the other systems.
     #[getter]
     fn destination(&self) -> Option<(f64, f64)> {
-        match &*self.inner {
-            AnyScenario::Robot(s) => Some((s.destination[0], s.destination[1])),
-            _ => None,
-        }
+        self.inner.destination().map(|d| (d[0], d[1]))
     }
 
     /// Robot scenarios: the training reference point ``(x, y)`` (the origin of
     /// ``dx, dy``) and destination while labelling; ``None`` otherwise.
     #[getter]
     fn training_reference(&self) -> Option<((f64, f64), (f64, f64))> {
-        match &*self.inner {
-            AnyScenario::Robot(s) => RobotLearning::from_scenario(s, None).ok().map(|p| {
-                (
-                    (p.reference[0], p.reference[1]),
-                    (p.destination[0], p.destination[1]),
-                )
-            }),
-            _ => None,
-        }
+        self.inner
+            .training_reference()
+            .map(|(r, d)| ((r[0], r[1]), (d[0], d[1])))
     }
 
     /// The model file at ``path``, checked for this scenario (system and,
@@ -704,12 +684,17 @@ impl Scenario {
     /// learned rows of ``model`` if given. Robot options: ``destination``
     /// ``(x, y)`` (default: the scenario's), sensor ``seed``,
     /// ``relax_bounds`` (drop the control box), ``detour_clearance`` (m; 0
-    /// turns it off; default: the scenario's). Returns a ``Trajectory``; its
-    /// ``csv`` equals ``feasible simulate``'s ``trajectory.csv``.
+    /// turns it off; default: the scenario's), ``all_cases`` (every test case
+    /// of the scenario, ``feasible simulate --all-destinations``). Returns a
+    /// ``Trajectory`` (its ``csv`` equals ``feasible simulate``'s
+    /// ``trajectory.csv``), or with ``all_cases`` a dict case name ->
+    /// ``Trajectory``. With ``out``, writes the files ``feasible simulate
+    /// --out OUT`` writes (CSVs, ``summary.json``, figures, ``outcomes.csv``).
     #[pyo3(
-        signature = (model = None, destination = None, seed = None, relax_bounds = false, detour_clearance = None),
-        text_signature = "($self, model=None, destination=None, seed=0, relax_bounds=False, detour_clearance=None)"
+        signature = (model = None, destination = None, seed = None, relax_bounds = false, detour_clearance = None, all_cases = false, out = None),
+        text_signature = "($self, model=None, destination=None, seed=0, relax_bounds=False, detour_clearance=None, all_cases=False, out=None)"
     )]
+    #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
@@ -718,55 +703,161 @@ impl Scenario {
         seed: Option<&Bound<'py, PyAny>>,
         relax_bounds: bool,
         detour_clearance: Option<f64>,
-    ) -> PyResult<Trajectory> {
+        all_cases: bool,
+        out: Option<PathBuf>,
+    ) -> PyResult<Bound<'py, PyAny>> {
         let seed = opt_u64(seed, "seed")?;
         let model = self.model_arg(model)?;
-        let mut scenario = self.inner.clone();
-        match &*self.inner {
-            AnyScenario::Robot(robot) => {
-                if let Some((x, y)) = destination
-                    && !(x.is_finite() && y.is_finite())
-                {
-                    return Err(value_err(format!(
-                        "destination must be two finite numbers, got ({x}, {y})"
-                    )));
-                }
-                if let Some(w) = detour_clearance {
-                    let mut s: RobotScenario = (**robot).clone();
-                    s.closed_loop.detour_clearance = (w != 0.0).then_some(w);
-                    s.validate().map_err(|e| py_err(e.into()))?;
-                    scenario = Arc::new(AnyScenario::Robot(Box::new(s)));
-                }
+        if self.inner.takes_run_options() {
+            if let Some((x, y)) = destination
+                && !(x.is_finite() && y.is_finite())
+            {
+                return Err(value_err(format!(
+                    "destination must be two finite numbers, got ({x}, {y})"
+                )));
             }
-            other => {
-                if destination.is_some()
-                    || seed.is_some()
-                    || relax_bounds
-                    || detour_clearance.is_some()
-                {
-                    return Err(value_err(format!(
-                        "destination, seed, relax_bounds and detour_clearance apply to robot scenarios, not to `{}`",
-                        other.name()
-                    )));
-                }
-            }
+        } else if destination.is_some()
+            || seed.is_some()
+            || relax_bounds
+            || detour_clearance.is_some()
+            || all_cases
+        {
+            return Err(value_err(format!(
+                "destination, seed, relax_bounds, detour_clearance and all_cases apply to robot scenarios, not to `{}`",
+                self.inner.name()
+            )));
         }
         let opts = SimOptions {
             destination: destination.map(|(x, y)| [x, y]),
             seed: seed.unwrap_or(0),
             relax_bounds,
+            detour_clearance,
+            all_cases,
         };
-        let record = run_blocking(py, None, Sink::Quiet, move |_| {
-            scenario.simulate(model.as_deref(), &opts)
+        let scenario = self.inner.clone();
+        if !all_cases && out.is_none() {
+            let record = run_blocking(py, None, Sink::Quiet, move |_| {
+                scenario.simulate(model.as_deref(), &opts)
+            })?;
+            return Ok(Py::new(py, Trajectory::new(py, record)?)?
+                .into_bound(py)
+                .into_any());
+        }
+        let report = run_blocking(py, None, Sink::Quiet, move |_| {
+            scenario.simulate_to(model.as_deref(), &opts, out.as_deref())
         })?;
-        Trajectory::new(py, record)
+        warn_all(py, &report.warnings)?;
+        if !all_cases {
+            let (_, record) = report
+                .runs
+                .into_iter()
+                .next()
+                .ok_or_else(|| PyRuntimeError::new_err("no run"))?;
+            return Ok(Py::new(py, Trajectory::new(py, record)?)?
+                .into_bound(py)
+                .into_any());
+        }
+        let cases = PyDict::new(py);
+        for (name, record) in report.runs {
+            cases.set_item(name, Py::new(py, Trajectory::new(py, record)?)?)?;
+        }
+        Ok(cases.into_any())
+    }
+
+    /// The random-map study of ``feasible montecarlo`` (robot scenarios):
+    /// the plain QP, learned constraints (``constraints``: model files or
+    /// ``Model``s, one controller each; a list of them for one controller with
+    /// a model per type; default: each type's constraint trained in-process),
+    /// the braking-distance CBF and tuned gains, on ``episodes`` random maps
+    /// from ``seed``, every controller built from the scenario's closed loop
+    /// as ``simulate`` builds it. With ``out``, writes ``episodes.csv``,
+    /// ``montecarlo.svg`` and the episodes of ``export_episodes`` as scenario
+    /// files. Returns a dict ``{"controllers": [...], "table": str}`` (the
+    /// JSON and the table of the command line). ``progress`` as for ``train``.
+    #[pyo3(
+        signature = (constraints = None, episodes = None, seed = None, mix = None, out = None, export_episodes = None, braking_gain = 1.0, grid_samples = None, progress = ProgressArg::Flag(false), threads = None),
+        text_signature = "($self, constraints=None, episodes=1000, seed=1, mix=None, out=None, export_episodes=None, braking_gain=1.0, grid_samples=10000, progress=False, threads=None)"
+    )]
+    #[allow(clippy::too_many_arguments)]
+    fn montecarlo<'py>(
+        &self,
+        py: Python<'py>,
+        constraints: Option<&Bound<'py, PyList>>,
+        episodes: Option<&Bound<'py, PyAny>>,
+        seed: Option<&Bound<'py, PyAny>>,
+        mix: Option<String>,
+        out: Option<PathBuf>,
+        export_episodes: Option<Vec<usize>>,
+        braking_gain: f64,
+        grid_samples: Option<&Bound<'py, PyAny>>,
+        progress: ProgressArg<'py>,
+        threads: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let mut groups = Vec::new();
+        for item in constraints.into_iter().flatten() {
+            let paths: Vec<Bound<'py, PyAny>> = match item.cast::<PyList>() {
+                Ok(list) => list.iter().collect(),
+                Err(_) => vec![item],
+            };
+            let mut group = Vec::new();
+            for p in paths {
+                if p.cast::<Model>().is_ok() {
+                    return Err(PyTypeError::new_err(
+                        "constraints: give model file paths (a Model has no file of its own; save it first)",
+                    ));
+                }
+                let path: PathBuf = p.extract().map_err(|_| {
+                    PyTypeError::new_err("constraints must be model file paths or lists of them")
+                })?;
+                group.push(path_str(&path));
+            }
+            groups.push(group.join(","));
+        }
+        let opts = MonteCarloOptions {
+            constraints: groups,
+            export_episodes: export_episodes.unwrap_or_default(),
+            mix,
+            episodes: opt_u64(episodes, "episodes")?.unwrap_or(1000) as usize,
+            seed: opt_u64(seed, "seed")?.unwrap_or(1),
+            out,
+            braking_gain,
+            grid_samples: opt_u64(grid_samples, "grid_samples")?.unwrap_or(10_000) as usize,
+            quiet: true,
+        };
+        let threads = opt_u64(threads, "threads")?;
+        let sink = match &progress {
+            ProgressArg::Flag(b) => Sink::of(Some(PyBool::new(py, *b).as_any()))?,
+            ProgressArg::Other(p) => Sink::of(Some(p))?,
+        };
+        let scenario = self.inner.clone();
+        let (report, warnings) = run_blocking(py, threads, sink, move |report| {
+            let warnings = Mutex::new(Vec::new());
+            let events = |e: Event<'_>| match e {
+                Event::Stage {
+                    phase, done, total, ..
+                } => report(phase, done, total),
+                Event::Count { what, done, total } => report(what, done, total),
+                Event::Warning(w) => warnings
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(w.to_owned()),
+                Event::Finished(_) | Event::Message(_) => {}
+            };
+            let r = scenario.montecarlo(&opts, &events)?;
+            Ok((r, warnings.into_inner().unwrap_or_else(|e| e.into_inner())))
+        })?;
+        warn_all(py, &warnings)?;
+        let d = PyDict::new(py);
+        d.set_item("controllers", to_py(py, &report.controllers)?)?;
+        d.set_item("table", report.text)?;
+        Ok(d.into_any())
     }
 
     fn __repr__(&self) -> String {
         format!(
             "Scenario(name={:?}, system={:?})",
             self.inner.name(),
-            self.inner.system().key()
+            self.inner.entry().key
         )
     }
 }
@@ -782,78 +873,23 @@ struct Model {
     inner: Arc<AnyModel>,
 }
 
-/// Loads a model file of any system, told apart by its features.
-fn load_any_model(path: &str) -> Result<AnyModel, AppError> {
-    AnyModel::load(path)
-}
-
-/// The learning problem of a robot scenario with the model's features, and
-/// the scenario's type matching the model's.
-fn robot_problem(s: &RobotScenario, m: &RobotModel) -> Result<(RobotLearning, usize), AppError> {
-    let c = constraint_for(m, s)?;
-    let problem = RobotLearning::from_scenario(s, None)?.with_features(model_features(m));
-    Ok((problem, c.type_index))
-}
-
-/// Features `z` (n × D) of the samples in `values` (n × k).
-fn features_of<L, const N: usize, const M: usize>(problem: &L, values: &[f64], k: usize) -> Vec<f64>
-where
-    L: LearningProblem<N, M>,
-{
-    use feasible::core::learned::FeatureMap;
-    let d = problem.features().dim();
-    let mut out = Vec::with_capacity(values.len() / k.max(1) * d);
-    let mut z = [0.0; MAX_FEATURES];
-    for chunk in values.chunks_exact(k) {
-        if let Some(sample) = problem.sample_from(chunk) {
-            sample_features(problem, &sample, &mut z[..d]);
-            out.extend_from_slice(&z[..d]);
-        }
-    }
-    out
-}
-
-/// The learned rows of `surfaces` at each sample of `values`: `a` (n × S × M), `c` (n × S).
-fn rows_of<L, const N: usize, const M: usize>(
-    problem: &L,
-    values: &[f64],
-    k: usize,
-    surfaces: &[Hypersurface],
-) -> Result<(Vec<f64>, Vec<f64>), AppError>
-where
-    L: LearningProblem<N, M>,
-{
-    let mut a = Vec::new();
-    let mut c = Vec::new();
-    for chunk in values.chunks_exact(k) {
-        let sample = problem
-            .sample_from(chunk)
-            .ok_or_else(|| AppError::Input(format!("a state needs {k} numbers")))?;
-        let s = problem.situation(&sample);
-        let o = s
-            .obstacles
-            .first()
-            .ok_or_else(|| AppError::Input("the scenario places no obstacle".into()))?;
-        for h in surfaces {
-            let (row, _) = problem
-                .plant()
-                .learned_row(problem.features(), h, &s.x, s.t, o)
-                .map_err(|e: RowError| AppError::Control(e.into()))?;
-            a.extend_from_slice(&row.a);
-            c.push(row.c);
-        }
-    }
-    Ok((a, c))
-}
-
 impl Model {
-    fn mismatch(&self, scenario: &AnyScenario) -> PyErr {
+    fn mismatch(&self, scenario: &dyn SystemScenario) -> PyErr {
         value_err(format!(
             "the model is {}; scenario `{}` is a {} scenario",
             self.inner.kind(),
             scenario.name(),
-            scenario.system().key()
+            scenario.entry().key
         ))
+    }
+
+    /// `scenario`, checked to be of the model's system.
+    fn check<'a>(&self, scenario: &'a Scenario) -> PyResult<&'a dyn SystemScenario> {
+        let s = &*scenario.inner;
+        if s.entry().key != self.inner.system() {
+            return Err(self.mismatch(s));
+        }
+        Ok(s)
     }
 }
 
@@ -863,7 +899,7 @@ impl Model {
     /// a scenario checks that it fits when it is used.
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Self> {
-        load_any_model(&path_str(&path))
+        AnyModel::load(&path_str(&path))
             .map(|m| Self { inner: Arc::new(m) })
             .map_err(py_err)
     }
@@ -884,11 +920,7 @@ impl Model {
     /// ``"robot"``, ``"car"`` or ``"acc"``.
     #[getter]
     fn kind(&self) -> &'static str {
-        match &*self.inner {
-            AnyModel::Robot(_) => "robot",
-            AnyModel::Car(_) => "car",
-            AnyModel::Acc(_) => "acc",
-        }
+        self.inner.tag()
     }
 
     /// Feature names, in the order of ``z``.
@@ -906,21 +938,13 @@ impl Model {
     /// The scenario it was trained on.
     #[getter]
     fn scenario(&self) -> String {
-        match &*self.inner {
-            AnyModel::Robot(m) => m.scenario.clone(),
-            AnyModel::Car(m) => m.scenario.clone(),
-            AnyModel::Acc(m) => m.scenario.clone(),
-        }
+        self.inner.scenario().to_owned()
     }
 
     /// The training seed.
     #[getter]
     fn seed(&self) -> u64 {
-        match &*self.inner {
-            AnyModel::Robot(m) => m.seed,
-            AnyModel::Car(m) => m.seed,
-            AnyModel::Acc(m) => m.seed,
-        }
+        self.inner.seed()
     }
 
     /// The training table: one dict per iteration (``iteration``,
@@ -998,22 +1022,10 @@ impl Model {
                 (array, n, one) = states_array(z, what, &names, true)?;
                 let values = slice_of(&array, what)?;
                 check_finite(values, &names, what)?;
-                let k = names.len();
-                features = match (&*sc.inner, &*self.inner) {
-                    (AnyScenario::Robot(s), AnyModel::Robot(m)) => {
-                        let (p, _) = robot_problem(s, m).map_err(py_err)?;
-                        features_of(&p, values, k)
-                    }
-                    (AnyScenario::Car(s), AnyModel::Car(_)) => {
-                        let s = feasible::api::car_with_model(s, Some(&*self.inner));
-                        features_of(&CarLearning::new(&s), values, k)
-                    }
-                    (AnyScenario::Acc(s), AnyModel::Acc(_)) => {
-                        let p = s.learning().map_err(|e| py_err(e.into()))?;
-                        features_of(&p, values, k)
-                    }
-                    (s, _) => return Err(self.mismatch(s)),
-                };
+                features = self
+                    .check(sc)?
+                    .model_features(&self.inner, values)
+                    .map_err(py_err)?;
                 if features.len() != n * d {
                     return Err(value_err(format!(
                         "the scenario's features have {} entries per state; the model has {d}",
@@ -1066,44 +1078,11 @@ impl Model {
         let (array, n, one) = states_array(state, "state", &names, true)?;
         let values = slice_of(&array, "state")?;
         check_finite(values, &names, "state")?;
-        let k = names.len();
         let surfaces = self.inner.hypersurfaces();
-        let (a, c, m) = match (&*sc.inner, &*self.inner) {
-            (AnyScenario::Robot(s), AnyModel::Robot(model)) => {
-                let (problem, type_index) = robot_problem(s, model).map_err(py_err)?;
-                let reference = model.reference.unwrap_or(problem.reference);
-                let obstacle = RobotObstacle::new(
-                    reference,
-                    type_disks_at(&s.types[type_index], reference),
-                    type_index,
-                );
-                let plant = problem.robot_plant();
-                let (mut a, mut c) = (Vec::new(), Vec::new());
-                for z in values.chunks_exact(k) {
-                    let x = [reference[0] + z[0], reference[1] + z[1], z[2], z[3]];
-                    for h in &surfaces {
-                        let (row, _) = plant
-                            .learned_row(&problem.features, h, &x, 0.0, &obstacle)
-                            .map_err(|e| py_err(AppError::Control(e.into())))?;
-                        a.extend_from_slice(&row.a);
-                        c.push(row.c);
-                    }
-                }
-                (a, c, 2)
-            }
-            (AnyScenario::Car(s), AnyModel::Car(_)) => {
-                let s = feasible::api::car_with_model(s, Some(&*self.inner));
-                let (a, c) =
-                    rows_of(&CarLearning::new(&s), values, k, &surfaces).map_err(py_err)?;
-                (a, c, 2)
-            }
-            (AnyScenario::Acc(s), AnyModel::Acc(_)) => {
-                let p = s.learning().map_err(|e| py_err(e.into()))?;
-                let (a, c) = rows_of(&p, values, k, &surfaces).map_err(py_err)?;
-                (a, c, 1)
-            }
-            (s, _) => return Err(self.mismatch(s)),
-        };
+        let (a, c, m) = self
+            .check(sc)?
+            .learned_rows(&self.inner, values)
+            .map_err(py_err)?;
         drop(array);
         let s_count = surfaces.len();
         if one {

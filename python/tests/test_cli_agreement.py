@@ -114,3 +114,39 @@ def test_evaluate_equals_cli(cli, regular, regular_model, regular_model_file):
     for line, v in zip(lines, e.values()):
         # e.g. "coverage: 0.964449 (5263 of 5457)"
         assert f": {v['value']:.6f} ({v['count']} of {v['of']}" in line, (v, line)
+
+
+def test_all_cases_write_the_files_of_cli(tmp_path, cli):
+    sc = feasible.Scenario.builtin("robot-irregular")
+    cli_out, py_out = tmp_path / "cli", tmp_path / "py"
+    stdout = cli("simulate", "robot-irregular", "--all-destinations", "--out", cli_out)
+    runs = sc.simulate(all_cases=True, out=py_out)
+    assert isinstance(runs, dict) and len(runs) >= 2
+    files = sorted(p.name for p in cli_out.iterdir())
+    assert "outcomes.csv" in files and "trajectory.svg" in files
+    assert sorted(p.name for p in py_out.iterdir()) == files
+    for name in files:
+        assert (py_out / name).read_bytes() == (cli_out / name).read_bytes(), name
+    for case, run in runs.items():
+        assert run.csv == (cli_out / f"trajectory_{case}.csv").read_text()
+        assert f"{case}: {run.summary}" in stdout
+    # In memory, without files, the same runs.
+    again = sc.simulate(all_cases=True)
+    assert {k: v.csv for k, v in again.items()} == {k: v.csv for k, v in runs.items()}
+
+
+def test_montecarlo_equals_cli(tmp_path, cli, regular, regular_model_file):
+    import json
+
+    args = ["--episodes", 6, "--seed", 3, "--grid-samples", 300]
+    cli_out, py_out = tmp_path / "cli", tmp_path / "py"
+    stdout = cli("montecarlo", "robot-regular", *args, "--json",
+                 "--constraint", regular_model_file, "--out", cli_out, "--export-episode", 2)
+    got = regular.montecarlo(constraints=[regular_model_file], episodes=6, seed=3,
+                             grid_samples=300, out=py_out, export_episodes=[2])
+    assert got["controllers"] == json.loads(stdout)["controllers"]
+    assert "6 episodes, seed 3" in got["table"]
+    for name in ["episodes.csv", "montecarlo.svg", "episode_2.toml"]:
+        assert (py_out / name).read_bytes() == (cli_out / name).read_bytes(), name
+    with pytest.raises(ValueError, match="not available for system `acc`"):
+        feasible.Scenario.builtin("acc").montecarlo(episodes=2)

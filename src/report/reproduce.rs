@@ -47,7 +47,7 @@ use crate::systems::unicycle::{
     RobotFeatures, RobotLearning, RobotRun, RunSpec, Scenario, TypeConstraint, simulate,
     trajectory_csv,
 };
-use crate::systems::{ScenarioError, SystemKind, scenario_text};
+use crate::systems::{ScenarioError, scenario_text};
 
 /// Errors of `reproduce`.
 #[derive(Debug, Error)]
@@ -1199,7 +1199,7 @@ fn scatter_figure(
 /// Trains and runs the ACC example the way `examples/acc.rs` does, with the
 /// seed of the options; pushes its three figures.
 fn run_acc(opts: &ReproduceOptions, figures: &mut Vec<Figure>) -> Result<AccFacts, ReportError> {
-    let (text, name) = scenario_text("acc", SystemKind::Acc)?;
+    let (text, name) = scenario_text("acc", "acc")?;
     let s = AccScenario::from_toml(&text, &name)?;
     let problem = s.learning()?;
     let run =
@@ -1212,7 +1212,7 @@ fn run_acc(opts: &ReproduceOptions, figures: &mut Vec<Figure>) -> Result<AccFact
     let model = model_file(
         ModelMeta {
             scenario: s.name.clone(),
-            obstacle_type: crate::api::AccType {
+            obstacle_type: crate::systems::acc::system::AccType {
                 name: "lead car".into(),
                 headway: s.headway,
                 lead_speed: s.lead_speed,

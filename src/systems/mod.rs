@@ -18,30 +18,69 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use thiserror::Error;
 
+use crate::api::{AppError, Model, SystemScenario};
+
 pub mod acc;
 pub mod car;
 pub mod unicycle;
 
-/// The system a scenario is for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum SystemKind {
-    /// The unicycle robot among disks ([`unicycle`]).
-    Unicycle,
-    /// The car overtaking on a road ([`car`]).
-    Car,
-    /// Adaptive cruise control ([`acc`]).
-    Acc,
+/// How a scenario file without a top-level `system` key is recognised.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Implied {
+    /// Only by its `system` key.
+    Never,
+    /// By a top-level table of this name (`[road]`: the car).
+    ByTable(&'static str),
+    /// When no other row claims the file (the unicycle robot).
+    Otherwise,
 }
 
-impl SystemKind {
+/// Parses and checks scenario TOML of one system (text, source name).
+pub type ParseScenario = fn(&str, &str) -> Result<Box<dyn SystemScenario>, AppError>;
+
+/// One row of the registry: a system kind, how to recognise and parse its
+/// scenario files, and how to recognise and load its model files.
+///
+/// A new system registers by adding its row to [`SYSTEMS`]; the command
+/// line, the Python package and the loaders find it there.
+#[derive(Debug)]
+pub struct SystemEntry {
     /// The value of a scenario file's top-level `system` key.
-    pub fn key(self) -> &'static str {
-        match self {
-            Self::Unicycle => "unicycle",
-            Self::Car => "car",
-            Self::Acc => "acc",
-        }
-    }
+    pub key: &'static str,
+    /// How a file without a `system` key is recognised.
+    pub implied: Implied,
+    /// Parses and checks scenario TOML (`source_name` names it in errors).
+    pub parse: ParseScenario,
+    /// Whether a model file with these `features` is this system's.
+    pub owns_model: fn(&[String]) -> bool,
+    /// Loads a model file of this system; `needed` says, in a wrong-kind
+    /// error, what the caller needs.
+    pub load_model: fn(&str, &str) -> Result<Model, AppError>,
+    /// How a model file of this system is named in wrong-kind errors
+    /// ("an overtaking model (car features)").
+    pub model_what: &'static str,
+    /// How a loaded model is named in mismatch errors ("an overtaking model").
+    pub model_kind: &'static str,
+    /// Short tag of its models (Python's `Model.kind`: "robot", "car", "acc").
+    pub model_tag: &'static str,
+    /// Its model files' feature names, for the message on a file of no system.
+    pub model_features_hint: fn() -> String,
+    /// The canonical key of a `--features` choice of this system, if it is one.
+    pub feature_key: fn(&str) -> Option<&'static str>,
+    /// Its `--features` choices, for the message on an unknown one (`None`: it has none).
+    pub features_hint: fn() -> Option<String>,
+}
+
+/// The registry: every system kind, in the order messages list them.
+pub const SYSTEMS: &[&SystemEntry] = &[
+    &unicycle::system::ENTRY,
+    &car::system::ENTRY,
+    &acc::system::ENTRY,
+];
+
+/// The registry row of system `key`.
+pub fn entry(key: &str) -> Option<&'static SystemEntry> {
+    SYSTEMS.iter().copied().find(|e| e.key == key)
 }
 
 /// The `features` list of a model file's JSON (empty when it has none).
@@ -52,18 +91,16 @@ pub fn model_file_features(value: &serde_json::Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// The system a model file with these `features` belongs to, and how to
-/// name such a file in messages ("an overtaking model (car features)").
-pub fn model_system(features: &[String]) -> Option<(SystemKind, &'static str)> {
-    if unicycle::RobotFeatures::from_names(features).is_some() {
-        Some((SystemKind::Unicycle, "a robot model"))
-    } else if car::CarFeatures::from_names(features).is_some() {
-        Some((SystemKind::Car, "an overtaking model (car features)"))
-    } else if features == acc::ACC_FEATURES {
-        Some((SystemKind::Acc, "an adaptive-cruise-control model"))
-    } else {
-        None
-    }
+/// The system a model file with these `features` belongs to.
+pub fn model_system(features: &[String]) -> Option<&'static SystemEntry> {
+    SYSTEMS.iter().copied().find(|e| (e.owns_model)(features))
+}
+
+/// The system of the model file `text` (by its features), if any.
+pub fn model_text_system(text: &str) -> Option<&'static SystemEntry> {
+    serde_json::from_str::<serde_json::Value>(text)
+        .ok()
+        .and_then(|v| model_system(&model_file_features(&v)))
 }
 
 /// A scenario that ships with the crate.
@@ -71,8 +108,8 @@ pub fn model_system(features: &[String]) -> Option<(SystemKind, &'static str)> {
 pub struct Builtin {
     /// Its name on the command line.
     pub name: &'static str,
-    /// Its system.
-    pub system: SystemKind,
+    /// Its system's key.
+    pub system: &'static str,
     /// The TOML text.
     pub toml: &'static str,
 }
@@ -81,22 +118,22 @@ pub struct Builtin {
 pub const BUILTIN: &[Builtin] = &[
     Builtin {
         name: "robot-regular",
-        system: SystemKind::Unicycle,
+        system: "unicycle",
         toml: include_str!("../../scenarios/robot-regular.toml"),
     },
     Builtin {
         name: "robot-irregular",
-        system: SystemKind::Unicycle,
+        system: "unicycle",
         toml: include_str!("../../scenarios/robot-irregular.toml"),
     },
     Builtin {
         name: "overtaking",
-        system: SystemKind::Car,
+        system: "car",
         toml: include_str!("../../scenarios/overtaking.toml"),
     },
     Builtin {
         name: "acc",
-        system: SystemKind::Acc,
+        system: "acc",
         toml: include_str!("../../scenarios/acc.toml"),
     },
 ];
@@ -186,10 +223,14 @@ pub fn closest_builtin(name: &str) -> Option<&'static str> {
 
 /// A scenario's text, the name to report in errors, and its system: a
 /// built-in by name, or a TOML file by path (its system from the top-level
-/// `system` key, else `car` when it has a `[road]` table, else `unicycle`).
-pub fn scenario_source(name_or_path: &str) -> Result<(String, String, SystemKind), ScenarioError> {
+/// `system` key, else the row a top-level table implies, `car` for `[road]`,
+/// else `unicycle`).
+pub fn scenario_source(
+    name_or_path: &str,
+) -> Result<(String, String, &'static SystemEntry), ScenarioError> {
     if let Some(b) = BUILTIN.iter().find(|b| b.name == name_or_path) {
-        return Ok((b.toml.to_owned(), b.name.to_owned(), b.system));
+        let text = b.toml.to_owned();
+        return Ok((text, b.name.to_owned(), system_of(b.toml, b.name)?));
     }
     let text = std::fs::read_to_string(name_or_path).map_err(|e| ScenarioError::Unknown {
         name: name_or_path.to_owned(),
@@ -204,43 +245,60 @@ pub fn scenario_source(name_or_path: &str) -> Result<(String, String, SystemKind
 }
 
 /// The system a scenario text is for.
-pub fn system_of(text: &str, source_name: &str) -> Result<SystemKind, ScenarioError> {
+pub fn system_of(text: &str, source_name: &str) -> Result<&'static SystemEntry, ScenarioError> {
     let value: toml::Table = toml::from_str(text).map_err(|e| ScenarioError::Parse {
         source_name: source_name.to_owned(),
         message: e.to_string().trim_end().to_owned(),
     })?;
+    let keys: Vec<String> = SYSTEMS.iter().map(|e| format!("{:?}", e.key)).collect();
+    let invalid = |value: String, expected: String| ScenarioError::Invalid {
+        source_name: source_name.to_owned(),
+        field: "system".into(),
+        value,
+        expected,
+    };
     match value.get("system") {
-        Some(toml::Value::String(s)) => [SystemKind::Unicycle, SystemKind::Car, SystemKind::Acc]
-            .into_iter()
-            .find(|k| k.key() == s)
-            .ok_or_else(|| ScenarioError::Invalid {
-                source_name: source_name.to_owned(),
-                field: "system".into(),
-                value: format!("{s:?}"),
-                expected: "one of \"unicycle\", \"car\", \"acc\"".into(),
-            }),
-        Some(other) => Err(ScenarioError::Invalid {
-            source_name: source_name.to_owned(),
-            field: "system".into(),
-            value: other.to_string(),
-            expected: "a string: \"unicycle\", \"car\" or \"acc\"".into(),
-        }),
-        None if value.contains_key("road") => Ok(SystemKind::Car),
-        None => Ok(SystemKind::Unicycle),
+        Some(toml::Value::String(s)) => {
+            entry(s).ok_or_else(|| invalid(format!("{s:?}"), format!("one of {}", keys.join(", "))))
+        }
+        Some(other) => Err(invalid(
+            other.to_string(),
+            format!("a string: {}", or_list(&keys)),
+        )),
+        None => SYSTEMS
+            .iter()
+            .copied()
+            .find(|e| matches!(e.implied, Implied::ByTable(t) if value.contains_key(t)))
+            .or_else(|| {
+                SYSTEMS
+                    .iter()
+                    .copied()
+                    .find(|e| e.implied == Implied::Otherwise)
+            })
+            .ok_or_else(|| invalid("absent".into(), format!("one of {}", keys.join(", ")))),
     }
 }
 
-/// Loads the text of a scenario of system `expected`.
+/// `a, b or c`.
+fn or_list(items: &[String]) -> String {
+    match items {
+        [] => String::new(),
+        [one] => one.clone(),
+        [rest @ .., last] => format!("{} or {last}", rest.join(", ")),
+    }
+}
+
+/// Loads the text of a scenario of system `expected` (a registry key).
 pub fn scenario_text(
     name_or_path: &str,
-    expected: SystemKind,
+    expected: &'static str,
 ) -> Result<(String, String), ScenarioError> {
     let (text, name, kind) = scenario_source(name_or_path)?;
-    if kind != expected {
+    if kind.key != expected {
         return Err(ScenarioError::WrongSystem {
             source_name: name,
-            found: kind.key(),
-            expected: expected.key(),
+            found: kind.key,
+            expected,
         });
     }
     Ok((text, name))
@@ -468,21 +526,28 @@ mod tests {
 
     #[test]
     fn system_is_read_from_the_file() {
-        assert_eq!(
-            system_of("name = \"x\"\n", "x").unwrap(),
-            SystemKind::Unicycle
+        assert_eq!(system_of("name = \"x\"\n", "x").unwrap().key, "unicycle");
+        assert_eq!(system_of("[road]\nlanes = 2\n", "x").unwrap().key, "car");
+        assert_eq!(system_of("system = \"acc\"\n", "x").unwrap().key, "acc");
+        let err = system_of("system = \"boat\"\n", "x")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("one of \"unicycle\", \"car\", \"acc\""),
+            "{err}"
         );
-        assert_eq!(
-            system_of("[road]\nlanes = 2\n", "x").unwrap(),
-            SystemKind::Car
+        let err = system_of("system = 3\n", "x").unwrap_err().to_string();
+        assert!(
+            err.contains("a string: \"unicycle\", \"car\" or \"acc\""),
+            "{err}"
         );
-        assert_eq!(
-            system_of("system = \"acc\"\n", "x").unwrap(),
-            SystemKind::Acc
-        );
-        assert!(system_of("system = \"boat\"\n", "x").is_err());
         for b in BUILTIN {
-            assert_eq!(system_of(b.toml, b.name).unwrap(), b.system, "{}", b.name);
+            assert_eq!(
+                system_of(b.toml, b.name).unwrap().key,
+                b.system,
+                "{}",
+                b.name
+            );
         }
     }
 }

@@ -179,7 +179,7 @@ pub fn load_car_model(path: &str, needed: &str) -> Result<CarModel, ModelError> 
     let features = model_file_features(&value);
     if CarFeatures::from_names(&features).is_none() {
         let what = match model_system(&features) {
-            Some((_, what)) => what.to_owned(),
+            Some(entry) => entry.model_what.to_owned(),
             None => format!("not an overtaking model (features {features:?})"),
         };
         return Err(ModelError::WrongKind {

@@ -11,12 +11,14 @@
 //!   every choice and measurement).
 //! - [`learning`]: sampled situations, labels, the model file.
 //! - [`run`]: the closed loop, its report and figures.
+//! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]).
 
 pub mod learning;
 pub mod plant;
 pub mod rows;
 pub mod run;
 pub mod scenario;
+pub mod system;
 
 pub use learning::{CarLearning, CarModel, CarType, car_model_file, load_car_model};
 pub use plant::{CAR_FEATURE_NAMES, CAR_POLAR_NAMES, CarFeatures, CarPlant, MovingDisk};

@@ -12,7 +12,7 @@ use crate::learn::svm::SvmParams;
 use crate::systems::car::plant::CarFeatures;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::unicycle::RobotLimits;
-use crate::systems::{ScenarioError, SystemKind, parse_toml, scenario_text};
+use crate::systems::{ScenarioError, parse_toml, scenario_text};
 
 /// Number of learned features `z = (x - xo, y - yo, vx - vxo, vy - vyo, θ)`.
 pub const FEATURES: usize = 5;
@@ -280,7 +280,7 @@ pub struct DrivingScenario {
 impl DrivingScenario {
     /// Loads the built-in `overtaking` or a TOML file by path, and validates it.
     pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
-        let (text, name) = scenario_text(name_or_path, SystemKind::Car)?;
+        let (text, name) = scenario_text(name_or_path, "car")?;
         Self::from_toml(&text, &name)
     }
 

@@ -12,6 +12,8 @@
 //! - [`run`]: closed-loop runs of a scenario;
 //! - [`figures`]: maps, controls and training scatters (paper Figs. 4–7);
 //! - [`montecarlo`]: random maps against baseline controllers.
+//! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]):
+//!   `simulate` into a folder, the random-map study.
 
 pub mod dynamics;
 pub mod features;
@@ -24,6 +26,7 @@ pub mod rows;
 pub mod run;
 pub mod scenario;
 pub mod sensor;
+pub mod system;
 
 pub use dynamics::{RobotControl, RobotState, Unicycle, unicycle_exact_step};
 pub use features::{POLAR_LENGTH_SCALE, RobotFeatures, learned_row, learned_rows};

@@ -12,7 +12,7 @@ use crate::systems::unicycle::learning::RobotLearning;
 use crate::systems::unicycle::plant::RobotObstacle;
 use crate::systems::unicycle::run::TypeConstraint;
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
-use crate::systems::{ScenarioError, SystemKind, model_file_features, model_system};
+use crate::systems::{ScenarioError, model_file_features, model_system};
 
 /// A robot model file: the obstacle type is its disks.
 pub type RobotModel = ModelFile<ObstacleType>;
@@ -22,12 +22,12 @@ pub type RobotModel = ModelFile<ObstacleType>;
 pub fn load_model(path: &str, needed: &str) -> Result<RobotModel, ModelError> {
     let text = read_text(path)?;
     if let Ok(value) = serde_json::from_str::<serde_json::Value>(&text)
-        && let Some((kind, what)) = model_system(&model_file_features(&value))
-        && kind != SystemKind::Unicycle
+        && let Some(entry) = model_system(&model_file_features(&value))
+        && entry.key != super::system::ENTRY.key
     {
         return Err(ModelError::WrongKind {
             path: path.to_owned(),
-            what: what.to_owned(),
+            what: entry.model_what.to_owned(),
             needed: needed.to_owned(),
         });
     }
@@ -112,13 +112,13 @@ pub fn constraint_for(
 /// `docs/method.md`, sections 8.6 and 8.7). Uses each surface's `p_h`.
 ///
 /// ```no_run
-/// use feasible::api::AnyModel;
+/// use feasible::api::Model;
 /// use feasible::systems::unicycle::model::learned_rows_at;
+/// use feasible::systems::unicycle::scenario::ObstacleType;
 /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
-/// let AnyModel::Robot(model) = AnyModel::load("regular.json")? else {
-///     return Err("not a robot model".into());
-/// };
-/// for (row, h) in learned_rows_at(&model, [32.0, 25.0], &[20.0, 30.0, 0.3, 1.5]) {
+/// let loaded = Model::load("regular.json")?;
+/// let model = loaded.file::<ObstacleType>().ok_or("not a robot model")?;
+/// for (row, h) in learned_rows_at(model, [32.0, 25.0], &[20.0, 30.0, 0.3, 1.5]) {
 ///     println!("H = {h:.4}: {:.4} u1 + {:.4} u2 + {:.4} >= 0", row.a[0], row.a[1], row.c);
 /// }
 /// # Ok(())

@@ -23,6 +23,22 @@
 //!   picked by a small grid search ([`gain_grid`]) on the training band's
 //!   infeasibility rate (section 9), the grid being reported.
 //!
+//! The scenario's keys in the episodes (issue 26): every episode is the
+//! scenario with its map replaced ([`Episode::scenario`]) and every
+//! controller starts from [`Scenario::closed_loop_settings`], the settings
+//! `simulate` runs, so each key reaches them as it reaches `simulate`:
+//! - `dt`, `t_f`, `arrival_radius`, `sensor` (seeded per episode): the run of
+//!   each episode, as in `simulate`;
+//! - `limits`, `gains`, `[closed_loop]` (`detour_clearance`): every
+//!   controller (the tuned-gains baseline replaces `p1`, `p2` by its grid's,
+//!   the braking baseline adds its row); `limits` also bound the start speed;
+//! - `types`: the obstacles placed on the random maps;
+//! - `[training]`: the constraints trained in-process, as `train`;
+//! - `obstacles`, `start`, `destination`, `cases`: replaced by each episode's
+//!   draw (what a random map is);
+//! - with `--mix OTHER`, only OTHER's types (and training) are used; any of
+//!   its closed-loop keys that differ are named in a warning.
+//!
 //! Randomness: one master `ChaCha8Rng` from the user's seed draws one `u64` per
 //! episode; the episode's map, start, destination and sensor seed come from a
 //! `ChaCha8Rng` of that seed alone. Episodes run in parallel (rayon) and results
@@ -382,12 +398,15 @@ pub struct ControllerSpec {
     pub constraints: Vec<TypeConstraint>,
 }
 
+/// Every controller of the study starts from the scenario's closed loop, as
+/// `simulate` does ([`Scenario::closed_loop_settings`]: limits, gains and the
+/// `[closed_loop]` table); the baselines then change only what names them.
 impl ControllerSpec {
     /// The plain CBF–CLF–QP of the scenario.
     pub fn plain(scenario: &Scenario) -> Self {
         Self {
             name: "plain".into(),
-            settings: scenario.controller_settings(false),
+            settings: scenario.closed_loop_settings(false),
             constraints: Vec::new(),
         }
     }
@@ -396,7 +415,7 @@ impl ControllerSpec {
     pub fn learned(scenario: &Scenario, name: &str, constraints: Vec<TypeConstraint>) -> Self {
         Self {
             name: name.into(),
-            settings: scenario.controller_settings(false),
+            settings: scenario.closed_loop_settings(false),
             constraints,
         }
     }
@@ -407,7 +426,7 @@ impl ControllerSpec {
             name: format!("braking-cbf (k={k})"),
             settings: ControllerSettings {
                 braking_cbf_gain: Some(k),
-                ..scenario.controller_settings(false)
+                ..scenario.closed_loop_settings(false)
             },
             constraints: Vec::new(),
         }
@@ -415,7 +434,7 @@ impl ControllerSpec {
 
     /// The plain QP with gains `p1`, `p2`.
     pub fn gains(scenario: &Scenario, p1: f64, p2: f64, why: &str) -> Self {
-        let mut settings = scenario.controller_settings(false);
+        let mut settings = scenario.closed_loop_settings(false);
         settings.gains.p1 = p1;
         settings.gains.p2 = p2;
         Self {

@@ -12,7 +12,7 @@ use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::plant::{ControllerSettings, Gains, RobotLimits, RobotObstacle};
 use crate::systems::unicycle::rows::ActiveDisk;
-use crate::systems::{Checker, ScenarioError, SystemKind, parse_toml, scenario_text};
+use crate::systems::{Checker, ScenarioError, parse_toml, scenario_text};
 use serde::{Deserialize, Serialize};
 
 /// Largest number of simulation steps `t_f / dt`.
@@ -177,7 +177,7 @@ pub struct Scenario {
 impl Scenario {
     /// Loads a built-in scenario by name or a TOML file by path, and validates it.
     pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
-        let (text, name) = scenario_text(name_or_path, SystemKind::Unicycle)?;
+        let (text, name) = scenario_text(name_or_path, "unicycle")?;
         Self::from_toml(&text, &name)
     }
 

@@ -1,0 +1,197 @@
+//! The overtaking car's row of the registry: [`SystemScenario`] for
+//! [`DrivingScenario`] (label, train, evaluate, simulate with its figures).
+
+use std::path::Path;
+
+use crate::api::{
+    AppError, LearnedRows, Model, RunRecord, SimOptions, SimulateReport, SystemScenario,
+    TrainedModel, features_of, label_values, no_run_options, pretty_json, rows_of, typed_model,
+    write_file,
+};
+use crate::learn::feedback::{LearnSettings, Progress, train};
+use crate::learn::metrics::{Evaluation, evaluate_with};
+use crate::learn::problem::LearningProblem;
+use crate::systems::car::learning::{CarLearning, CarType, car_model_file, load_car_model};
+use crate::systems::car::plant::CarFeatures;
+use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};
+use crate::systems::car::scenario::DrivingScenario;
+use crate::systems::unicycle::Unicycle;
+use crate::systems::{Implied, SystemEntry};
+
+/// The registry row of the overtaking car.
+pub static ENTRY: SystemEntry = SystemEntry {
+    key: "car",
+    implied: Implied::ByTable("road"),
+    parse: |text, name| Ok(Box::new(DrivingScenario::from_toml(text, name)?)),
+    owns_model: |features| CarFeatures::from_names(features).is_some(),
+    load_model: |path, needed| Ok(Model::new(&ENTRY, load_car_model(path, needed)?)),
+    model_what: "an overtaking model (car features)",
+    model_kind: "an overtaking model",
+    model_tag: "car",
+    model_features_hint: || {
+        format!(
+            "overtaking: one of {:?}",
+            CarFeatures::ALL.map(|f| f.names())
+        )
+    },
+    feature_key: |key| CarFeatures::from_key(key).map(|f| f.key()),
+    features_hint: || {
+        Some(format!(
+            "for overtaking, one of {}",
+            CarFeatures::ALL
+                .iter()
+                .map(|f| f.key())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))
+    },
+};
+
+/// The overtaking scenario with the features of `model` (a car model), so
+/// that its rows are read as they were trained.
+pub fn car_with_model(s: &DrivingScenario, model: Option<&Model>) -> DrivingScenario {
+    let mut s = s.clone();
+    if let Some(m) = model.and_then(|m| m.file::<CarType>())
+        && let Some(f) = CarFeatures::from_names(&m.features)
+    {
+        s.training.features = f;
+    }
+    s
+}
+
+impl DrivingScenario {
+    /// `model` checked to be a car model.
+    fn car_model<'a>(&self, model: &'a Model) -> Result<&'a Model, AppError> {
+        typed_model::<CarType>(model, &self.needed()).map(|_| model)
+    }
+}
+
+impl SystemScenario for DrivingScenario {
+    crate::scenario_basics!(ENTRY);
+    fn sample_names(&self) -> Result<Vec<String>, AppError> {
+        Ok(CarLearning::new(self).sample_names())
+    }
+    fn horizon(&self) -> Result<usize, AppError> {
+        Ok(CarLearning::new(self).horizon())
+    }
+    fn needed(&self) -> String {
+        format!(
+            "scenario `{}` needs an overtaking model (car features)",
+            self.name
+        )
+    }
+    fn label(
+        &self,
+        values: &[f64],
+        horizon: Option<usize>,
+        model: Option<&Model>,
+    ) -> Result<Vec<i8>, AppError> {
+        crate::api::check_horizon(horizon)?;
+        let model = model.map(|m| self.car_model(m)).transpose()?;
+        let h = model.map(Model::hypersurfaces).unwrap_or_default();
+        label_values(
+            &CarLearning::new(&car_with_model(self, model)),
+            values,
+            &h,
+            horizon,
+        )
+    }
+    fn learn_settings(&self) -> Result<LearnSettings, AppError> {
+        Ok(self.training.learn_settings())
+    }
+    fn train(
+        &self,
+        features: Option<&str>,
+        seed: u64,
+        settings: Option<LearnSettings>,
+        progress: Progress<'_>,
+    ) -> Result<TrainedModel, AppError> {
+        let mut s = self.clone();
+        if let Some(key) = features {
+            s.training.features = CarFeatures::from_key(key).ok_or_else(|| {
+                AppError::Input(format!(
+                    "unknown features `{key}` for `{}`: expected one of {}",
+                    s.name,
+                    CarFeatures::ALL.map(|f| f.key()).join(", ")
+                ))
+            })?;
+            // Unit divisors are the raw features whatever their number.
+            if s.training.feature_scale.iter().all(|v| *v == 1.0) {
+                s.training.feature_scale.clear();
+            }
+            s.validate()?;
+        }
+        let learn = settings.unwrap_or_else(|| s.training.learn_settings());
+        let trained = train(&CarLearning::new(&s), &learn, seed, progress)?;
+        if trained.active.is_empty() {
+            return Err(AppError::Input(format!(
+                "{}: no infeasible states found; expected a band in which the plain QP is sometimes infeasible",
+                s.name
+            )));
+        }
+        Ok(TrainedModel {
+            features: s.training.features.key().into(),
+            model: Model::new(&ENTRY, car_model_file(&s, &learn, &trained, seed)),
+            samples: None,
+        })
+    }
+    fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
+        crate::api::check_samples(samples)?;
+        let until = model.settings().test_until_admissible;
+        let model = self.car_model(model)?;
+        Ok(evaluate_with(
+            &CarLearning::new(&car_with_model(self, Some(model))),
+            &model.hypersurfaces(),
+            samples,
+            samples,
+            until,
+            seed,
+        )?)
+    }
+    fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
+        let model = model.map(|m| self.car_model(m)).transpose()?;
+        no_run_options(self, opts)?;
+        let surfaces = model.map(Model::hypersurfaces);
+        let s = &car_with_model(self, model);
+        let (traj, report) = simulate_overtaking(s, surfaces.as_deref())?;
+        Ok(RunRecord::of(
+            &Unicycle,
+            &traj,
+            report.summary(),
+            overtaking_csv(s, &traj),
+        ))
+    }
+    fn simulate_to(
+        &self,
+        model: Option<&Model>,
+        opts: &SimOptions,
+        out: Option<&Path>,
+    ) -> Result<SimulateReport, AppError> {
+        let run = self.simulate(model, opts)?;
+        if let Some(out) = out {
+            let surfaces = model.map(Model::hypersurfaces);
+            let car = car_with_model(self, model);
+            let report = run_overtaking(&car, surfaces.as_deref(), out)
+                .map_err(|e| AppError::Run(e.into()))?;
+            let json = pretty_json(&report)?;
+            write_file(out, "summary.json", json.as_bytes())?;
+        }
+        Ok(SimulateReport {
+            warnings: Vec::new(),
+            lines: vec![run.summary.clone()],
+            runs: vec![(String::new(), run)],
+        })
+    }
+    fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
+        let model = self.car_model(model)?;
+        Ok(features_of(
+            &CarLearning::new(&car_with_model(self, Some(model))),
+            values,
+        ))
+    }
+    fn learned_rows(&self, model: &Model, values: &[f64]) -> Result<LearnedRows, AppError> {
+        let model = self.car_model(model)?;
+        let s = car_with_model(self, Some(model));
+        rows_of(&CarLearning::new(&s), values, &model.hypersurfaces())
+    }
+}
