@@ -155,7 +155,7 @@ impl Model {
                 message: e.to_string(),
             })?;
         let features = model_file_features(&value);
-        match model_system(&features) {
+        match model_system(&value) {
             Some(entry) => (entry.load_model)(path, entry.model_kind),
             None => {
                 let hints: Vec<String> =

@@ -52,8 +52,9 @@ pub struct SystemEntry {
     pub implied: Implied,
     /// Parses and checks scenario TOML (`source_name` names it in errors).
     pub parse: ParseScenario,
-    /// Whether a model file with these `features` is this system's.
-    pub owns_model: fn(&[String]) -> bool,
+    /// Whether a model file (its JSON) is this system's (by its `features`,
+    /// or its `type`).
+    pub owns_model: fn(&serde_json::Value) -> bool,
     /// Loads a model file of this system; `needed` says, in a wrong-kind
     /// error, what the caller needs.
     pub load_model: fn(&str, &str) -> Result<Model, AppError>,
@@ -77,6 +78,7 @@ pub const SYSTEMS: &[&SystemEntry] = &[
     &unicycle::system::ENTRY,
     &car::system::ENTRY,
     &acc::system::ENTRY,
+    &expr::system::ENTRY,
 ];
 
 /// The registry row of system `key`.
@@ -92,16 +94,16 @@ pub fn model_file_features(value: &serde_json::Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// The system a model file with these `features` belongs to.
-pub fn model_system(features: &[String]) -> Option<&'static SystemEntry> {
-    SYSTEMS.iter().copied().find(|e| (e.owns_model)(features))
+/// The system the model file `model` (its JSON) belongs to.
+pub fn model_system(model: &serde_json::Value) -> Option<&'static SystemEntry> {
+    SYSTEMS.iter().copied().find(|e| (e.owns_model)(model))
 }
 
 /// The system of the model file `text` (by its features), if any.
 pub fn model_text_system(text: &str) -> Option<&'static SystemEntry> {
     serde_json::from_str::<serde_json::Value>(text)
         .ok()
-        .and_then(|v| model_system(&model_file_features(&v)))
+        .and_then(|v| model_system(&v))
 }
 
 /// A scenario that ships with the crate.

@@ -14,7 +14,7 @@ use feasible::core::simulate::Trajectory;
 use feasible::learn::feedback::{LearnSettings, Progress, train};
 use feasible::learn::metrics::{Evaluation, evaluate_with};
 use feasible::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
-use feasible::systems::{Implied, SystemEntry, model_text_system};
+use feasible::systems::{Implied, SystemEntry, model_file_features, model_text_system};
 
 use super::{ACC_FEATURES, AccScenario};
 
@@ -38,7 +38,11 @@ pub static ENTRY: SystemEntry = SystemEntry {
     key: "acc",
     implied: Implied::Never,
     parse: |text, name| Ok(Box::new(AccScenario::from_toml(text, name)?)),
-    owns_model: |features| features == ACC_FEATURES,
+    // The expression ACC (`scenarios/acc_expr.toml`) may name its features
+    // alike: the type's headway tells the built-in's models.
+    owns_model: |model| {
+        model_file_features(model) == ACC_FEATURES && model.pointer("/type/headway").is_some()
+    },
     load_model,
     model_what: "an adaptive-cruise-control model",
     model_kind: "an ACC model",

@@ -178,7 +178,7 @@ pub fn load_car_model(path: &str, needed: &str) -> Result<CarModel, ModelError> 
     })?;
     let features = model_file_features(&value);
     if CarFeatures::from_names(&features).is_none() {
-        let what = match model_system(&features) {
+        let what = match model_system(&value) {
             Some(entry) => entry.model_what.to_owned(),
             None => format!("not an overtaking model (features {features:?})"),
         };

@@ -16,14 +16,14 @@ use crate::systems::car::plant::CarFeatures;
 use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};
 use crate::systems::car::scenario::DrivingScenario;
 use crate::systems::unicycle::Unicycle;
-use crate::systems::{Implied, SystemEntry};
+use crate::systems::{Implied, SystemEntry, model_file_features};
 
 /// The registry row of the overtaking car.
 pub static ENTRY: SystemEntry = SystemEntry {
     key: "car",
     implied: Implied::ByTable("road"),
     parse: |text, name| Ok(Box::new(DrivingScenario::from_toml(text, name)?)),
-    owns_model: |features| CarFeatures::from_names(features).is_some(),
+    owns_model: |model| CarFeatures::from_names(&model_file_features(model)).is_some(),
     load_model: |path, needed| Ok(Model::new(&ENTRY, load_car_model(path, needed)?)),
     model_what: "an overtaking model (car features)",
     model_kind: "an overtaking model",

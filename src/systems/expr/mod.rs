@@ -24,8 +24,10 @@
 //! appears up to degree 4 or appears at different degrees), gains that do
 //! not match it, and CLFs whose row has no control term.
 
+mod figures;
 pub mod model;
 mod ops;
+pub mod system;
 pub mod spec;
 
 use std::collections::BTreeMap;

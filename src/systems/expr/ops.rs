@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::api::{AppError, RunRecord, label_values};
+use crate::api::{AppError, LearnedRows, RunRecord, features_of, label_values, rows_of};
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
 use crate::core::simulate::{AllActive, RunSpec, StallRule, simulate, trajectory_csv};
@@ -22,6 +22,9 @@ use super::Compiled;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExprType {
+    /// Always `expr`: tells these models from the built-in systems' ones,
+    /// whose feature names a user may reuse.
+    pub system: String,
     /// The barrier type's name.
     pub name: String,
     /// Its barrier expression.
@@ -68,6 +71,13 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
     /// The closed loop from the start, with the rows of `surfaces` at every
     /// obstacle of the trained type.
     fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError>;
+    /// Features `z` (n × D) of the states `values`.
+    fn features_at(&self, values: &[f64]) -> Result<Vec<f64>, AppError>;
+    /// The learned rows of `surfaces` at the states `values`.
+    fn rows_at(&self, values: &[f64], surfaces: &[Hypersurface]) -> Result<LearnedRows, AppError>;
+    /// The figure of a run: states, controls with their box, and the
+    /// smallest clearance over the obstacles, against time.
+    fn run_svg(&self, run: &RunRecord, learned: bool) -> Result<String, AppError>;
 }
 
 impl<const N: usize, const M: usize> Compiled<N, M> {
@@ -128,6 +138,7 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         let meta = ModelMeta {
             scenario: self.name.clone(),
             obstacle_type: ExprType {
+                system: super::system::ENTRY.key.to_owned(),
                 name: t.kind_name.clone(),
                 b,
             },
@@ -195,9 +206,27 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         let summary = self.summary_line(&traj);
         Ok(RunRecord::of(&self.plant.system, &traj, summary, csv))
     }
+
+    fn features_at(&self, values: &[f64]) -> Result<Vec<f64>, AppError> {
+        let t = self.training_or_err()?;
+        Ok(features_of(&t.problem, values))
+    }
+
+    fn rows_at(&self, values: &[f64], surfaces: &[Hypersurface]) -> Result<LearnedRows, AppError> {
+        let t = self.training_or_err()?;
+        rows_of(&t.problem, values, surfaces)
+    }
+
+    fn run_svg(&self, run: &RunRecord, learned: bool) -> Result<String, AppError> {
+        self.figure(run, learned)
+    }
 }
 
 impl<const N: usize, const M: usize> Compiled<N, M> {
+    fn figure(&self, run: &RunRecord, learned: bool) -> Result<String, AppError> {
+        super::figures::run_svg(self, run, learned).map_err(|e| AppError::Run(e.into()))
+    }
+
     fn plant_features(&self) -> super::model::ExprFeatures {
         super::model::ExprFeatures {
             names: self.feature_names.clone().into(),

@@ -12,7 +12,7 @@ use crate::systems::unicycle::learning::RobotLearning;
 use crate::systems::unicycle::plant::RobotObstacle;
 use crate::systems::unicycle::run::TypeConstraint;
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
-use crate::systems::{ScenarioError, model_file_features, model_system};
+use crate::systems::{ScenarioError, model_system};
 
 /// A robot model file: the obstacle type is its disks.
 pub type RobotModel = ModelFile<ObstacleType>;
@@ -22,7 +22,7 @@ pub type RobotModel = ModelFile<ObstacleType>;
 pub fn load_model(path: &str, needed: &str) -> Result<RobotModel, ModelError> {
     let text = read_text(path)?;
     if let Ok(value) = serde_json::from_str::<serde_json::Value>(&text)
-        && let Some(entry) = model_system(&model_file_features(&value))
+        && let Some(entry) = model_system(&value)
         && entry.key != super::system::ENTRY.key
     {
         return Err(ModelError::WrongKind {

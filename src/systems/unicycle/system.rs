@@ -29,14 +29,14 @@ use crate::systems::unicycle::montecarlo as mc;
 use crate::systems::unicycle::plant::RobotObstacle;
 use crate::systems::unicycle::run::{RobotRun, RunSpec, TypeConstraint, simulate, trajectory_csv};
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
-use crate::systems::{Implied, SystemEntry};
+use crate::systems::{Implied, SystemEntry, model_file_features};
 
 /// The registry row of the unicycle robot.
 pub static ENTRY: SystemEntry = SystemEntry {
     key: "unicycle",
     implied: Implied::Otherwise,
     parse: |text, name| Ok(Box::new(Scenario::from_toml(text, name)?)),
-    owns_model: |features| RobotFeatures::from_names(features).is_some(),
+    owns_model: |model| RobotFeatures::from_names(&model_file_features(model)).is_some(),
     load_model: |path, needed| Ok(Model::new(&ENTRY, load_robot_model(path, needed)?)),
     model_what: "a robot model",
     model_kind: "a robot model",
