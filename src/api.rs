@@ -610,6 +610,23 @@ pub fn from_toml(text: &str, source_name: &str) -> Result<Box<dyn SystemScenario
     (system_of(text, source_name)?.parse)(text, source_name)
 }
 
+/// Parses a scenario of any system from JSON with the fields of its TOML
+/// file (Python's `feasible.System`): the JSON becomes TOML, so that one
+/// parser and one set of checks serve both.
+pub fn from_json(text: &str, source_name: &str) -> Result<Box<dyn SystemScenario>, AppError> {
+    let parse_err = |message: String| ScenarioError::Parse {
+        source_name: source_name.to_owned(),
+        message,
+    };
+    let value: toml::Value = serde_json::from_str(text).map_err(|e| parse_err(e.to_string()))?;
+    let toml = toml::to_string(&value).map_err(|e| {
+        parse_err(format!(
+            "{e} (a scenario has no null values, and its top level is a table)"
+        ))
+    })?;
+    from_toml(&toml, source_name)
+}
+
 /// The canonical key of a `--features` choice of any system, or the message
 /// listing every system's choices.
 pub fn feature_key(key: &str) -> Result<&'static str, String> {

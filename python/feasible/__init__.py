@@ -14,6 +14,9 @@ Entry points:
 - :class:`Scenario`: ``Scenario.builtin(name)`` (names in :data:`BUILTIN`),
   ``Scenario.from_file(path)``, ``Scenario.from_toml(text)``; then
   ``label``, ``train``, ``evaluate``, ``simulate``;
+- :class:`System`: a control-affine system of one's own, defined by
+  expressions (strings or sympy expressions), checked and compiled once; it
+  behaves as a :class:`Scenario`;
 - :class:`Model`: a trained model file (``Model.load``, ``save``, ``h``,
   ``row``, ``quadratic``, ``table``);
 - :class:`Trajectory`: one closed-loop run as numpy columns;
@@ -35,12 +38,14 @@ from ._feasible import (
     __version__,
     qp_solve,
 )
+from .system import System
 
 __all__ = [
     "BUILTIN",
     "Model",
     "QpResult",
     "Scenario",
+    "System",
     "Trajectory",
     "__version__",
     "qp_solve",

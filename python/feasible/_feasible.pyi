@@ -27,6 +27,9 @@ class Scenario:
     @staticmethod
     def from_toml(text: str, name: str = "<string>") -> "Scenario":
         """The scenario in TOML ``text``; ``name`` names it in error messages."""
+    @staticmethod
+    def from_json(text: str, name: str = "<json>") -> "Scenario":
+        """The scenario in JSON ``text`` with the fields of its TOML file (``feasible.System``)."""
     @property
     def name(self) -> str:
         """The scenario's name."""

@@ -122,6 +122,7 @@ class System:
         learning: Mapping[str, Any] | None = None,
     ) -> None:
         spec: dict[str, Any] = {
+            "system": "expr",
             "name": str(name),
             "states": [str(s) for s in _list(states, "states")],
             "controls": [str(c) for c in _list(controls, "controls")],

@@ -488,6 +488,16 @@ impl Scenario {
             .map_err(py_err)
     }
 
+    /// The scenario in JSON ``text`` with the fields of its TOML file (what
+    /// ``feasible.System`` sends); ``name`` names it in error messages.
+    #[staticmethod]
+    #[pyo3(signature = (text, name = "<json>"))]
+    fn from_json(text: &str, name: &str) -> PyResult<Self> {
+        feasible::api::from_json(text, name)
+            .map(Self::wrap)
+            .map_err(py_err)
+    }
+
     /// The scenario's name.
     #[getter]
     fn name(&self) -> String {

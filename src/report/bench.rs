@@ -79,6 +79,8 @@ pub struct BenchReport {
     pub train_irregular_s: Option<f64>,
     /// Wall seconds of `train overtaking`.
     pub train_overtaking_s: f64,
+    /// Expression-defined systems against hand-written ones.
+    pub expressions: ExprBench,
     /// Peak resident memory in MB (VmHWM).
     pub peak_memory_mb: Option<f64>,
 }
@@ -338,6 +340,8 @@ pub fn run(
         &|_, _, _| {},
     )?;
     let train_overtaking_s = t0.elapsed().as_secs_f64();
+    progress("expression-defined systems");
+    let expressions = expressions(quick)?;
     Ok(BenchReport {
         qp_count: problems.len(),
         qp_solve_ns_median: qp_solve.median_ns,
@@ -355,6 +359,7 @@ pub fn run(
         train_regular_s,
         train_irregular_s,
         train_overtaking_s,
+        expressions,
         peak_memory_mb: peak_memory_mb(),
     })
 }
@@ -404,6 +409,7 @@ impl BenchReport {
             "train overtaking: {:.2} s\n",
             self.train_overtaking_s
         ));
+        s.push_str(&self.expressions.to_text());
         if let Some(m) = self.peak_memory_mb {
             s.push_str(&format!("peak memory: {m:.0} MB\n"));
         }

@@ -45,7 +45,9 @@ pub(crate) fn run_svg<const N: usize, const M: usize>(
         .collect();
     // One dashed pair of bounds when every control shares the same box.
     let bounds = match &system.plant.qp.bounds {
-        InputBounds::Box { lo, hi } if lo.iter().all(|l| *l == lo[0]) && hi.iter().all(|h| *h == hi[0]) => {
+        InputBounds::Box { lo, hi }
+            if lo.iter().all(|l| *l == lo[0]) && hi.iter().all(|h| *h == hi[0]) =>
+        {
             Some((lo[0], hi[0]))
         }
         _ => None,

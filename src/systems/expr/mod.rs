@@ -27,8 +27,8 @@
 mod figures;
 pub mod model;
 mod ops;
-pub mod system;
 pub mod spec;
+pub mod system;
 
 use std::collections::BTreeMap;
 
@@ -75,15 +75,6 @@ impl ExprScenario {
     /// Parses scenario TOML (`source_name` names it in errors) and checks it.
     pub fn from_toml(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
         Self::from_spec(parse_toml(text, source_name)?, source_name)
-    }
-
-    /// Parses the JSON form (Python's `feasible.System`) and checks it.
-    pub fn from_json(text: &str, source_name: &str) -> Result<Self, ScenarioError> {
-        let spec: SystemSpec = serde_json::from_str(text).map_err(|e| ScenarioError::Parse {
-            source_name: source_name.to_owned(),
-            message: e.to_string(),
-        })?;
-        Self::from_spec(spec, source_name)
     }
 
     /// Checks `spec` and compiles it.

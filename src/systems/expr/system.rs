@@ -42,7 +42,9 @@ fn load_model(path: &str, needed: &str) -> Result<Model, AppError> {
         }
         other => Err(ModelError::WrongKind {
             path: path.to_owned(),
-            what: other.map_or("not an expression-defined model", |e| e.model_what).into(),
+            what: other
+                .map_or("not an expression-defined model", |e| e.model_what)
+                .into(),
             needed: needed.to_owned(),
         }
         .into()),
@@ -86,7 +88,10 @@ impl SystemScenario for ExprScenario {
     }
     fn horizon(&self) -> Result<usize, AppError> {
         self.ops.horizon().ok_or_else(|| {
-            AppError::Input(format!("scenario `{}` has no [training] table", self.name()))
+            AppError::Input(format!(
+                "scenario `{}` has no [training] table",
+                self.name()
+            ))
         })
     }
     fn needed(&self) -> String {
@@ -144,7 +149,9 @@ impl SystemScenario for ExprScenario {
     }
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
         no_run_options(self, opts)?;
-        let surfaces = model.map(|m| self.model(m).map(|f| f.hypersurfaces())).transpose()?;
+        let surfaces = model
+            .map(|m| self.model(m).map(|f| f.hypersurfaces()))
+            .transpose()?;
         self.ops.simulate(surfaces.as_deref())
     }
     fn simulate_to(
