@@ -1,6 +1,12 @@
-//! File input and output: atomic writes (temp file in the same folder, then
-//! rename, so a failed run never leaves a half-written file in place of a good
-//! one) and the small CSV formats of the CLI.
+//! File input and output: atomic writes (temp file in the same folder as the
+//! file's real target, then rename, so a failed run never leaves a
+//! half-written file in place of a good one), checks of an output path before
+//! long work, a checked standard output (a closed pipe is an error, not a
+//! panic), and the small CSV formats of the CLI.
+//!
+//! A process whose reader closed its standard output ends quietly with
+//! [`BROKEN_PIPE_EXIT`] once its files are written: [`print`] returns
+//! [`IoError::BrokenPipe`], and [`IoError::is_broken_pipe`] tells it apart.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -28,19 +34,172 @@ pub enum IoError {
         /// What is wrong.
         message: String,
     },
+    /// Standard output was closed by its reader (`EPIPE`).
+    #[error("standard output closed by its reader (broken pipe)")]
+    BrokenPipe,
+    /// Writing standard output failed otherwise (`ENOSPC`, `EIO`, ...).
+    #[error("writing standard output: {0}")]
+    Stdout(std::io::Error),
+    /// An output path that names something other than a regular file.
+    #[error("{path}: {what}, not a regular file: refusing to write over it")]
+    NotRegular {
+        /// The path as given.
+        path: PathBuf,
+        /// What it is ("a directory", "a device or pipe", ...).
+        what: &'static str,
+    },
+    /// An output folder that cannot hold the files.
+    #[error("{path}: {message}")]
+    Folder {
+        /// The folder.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }
 
-/// Writes `contents` to `path` atomically: a temporary sibling file, flushed, then renamed.
+impl IoError {
+    /// Whether this is a closed standard output (the process should end
+    /// quietly with [`BROKEN_PIPE_EXIT`]).
+    pub fn is_broken_pipe(&self) -> bool {
+        matches!(self, Self::BrokenPipe)
+    }
+}
+
+/// Exit status of a process whose standard output was closed by its reader:
+/// 128 + SIGPIPE (13), what a shell reports for a process ended by that signal.
+pub const BROKEN_PIPE_EXIT: u8 = 141;
+
+/// Writes `text` to standard output and flushes it. A closed pipe is
+/// [`IoError::BrokenPipe`]; any other failure (a full disk, `/dev/full`) is
+/// [`IoError::Stdout`]. Never panics.
+pub fn print(text: &str) -> Result<(), IoError> {
+    let mut out = std::io::stdout().lock();
+    out.write_all(text.as_bytes())
+        .and_then(|()| out.flush())
+        .map_err(|e| match e.kind() {
+            std::io::ErrorKind::BrokenPipe => IoError::BrokenPipe,
+            _ => IoError::Stdout(e),
+        })
+}
+
+/// At most this many links are followed from an output path to its target.
+const MAX_LINKS: usize = 40;
+
+/// What a path names, for messages; `None` for a regular file.
+fn not_regular(meta: &std::fs::Metadata) -> Option<&'static str> {
+    if meta.is_file() {
+        None
+    } else if meta.is_dir() {
+        Some("a directory")
+    } else {
+        Some("a device, pipe or socket")
+    }
+}
+
+/// The file an output path really names: links followed (also a dangling
+/// link, whose target is then created), and an error when that target exists
+/// and is not a regular file (a directory, `/dev/full`, a pipe).
+pub fn output_target(path: &Path) -> Result<PathBuf, IoError> {
+    let mut target = path.to_owned();
+    for _ in 0..MAX_LINKS {
+        let meta = match std::fs::symlink_metadata(&target) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(target),
+            Err(source) => {
+                return Err(IoError::Os {
+                    path: target,
+                    source,
+                });
+            }
+            Ok(m) => m,
+        };
+        if !meta.file_type().is_symlink() {
+            return match not_regular(&meta) {
+                None => Ok(target),
+                Some(what) => Err(IoError::NotRegular {
+                    path: path.to_owned(),
+                    what,
+                }),
+            };
+        }
+        let link = std::fs::read_link(&target).map_err(|source| IoError::Os {
+            path: target.clone(),
+            source,
+        })?;
+        target = match target.parent() {
+            Some(dir) if link.is_relative() => dir.join(link),
+            _ => link,
+        };
+    }
+    Err(IoError::Folder {
+        path: path.to_owned(),
+        message: format!("more than {MAX_LINKS} symbolic links to follow"),
+    })
+}
+
+/// The folder a file is written in (`.` for a bare name).
+fn folder_of(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// Checks that a folder exists, is a folder and takes a new file (a probe
+/// file is created and removed).
+fn check_folder(dir: &Path) -> Result<(), IoError> {
+    let folder = |message: String| IoError::Folder {
+        path: dir.to_owned(),
+        message,
+    };
+    match std::fs::metadata(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(folder("no such folder".into()));
+        }
+        Err(e) => return Err(folder(e.to_string())),
+        Ok(m) if !m.is_dir() => return Err(folder("not a folder".into())),
+        Ok(_) => {}
+    }
+    let probe = dir.join(format!(".feasible-probe{}", std::process::id()));
+    std::fs::File::create(&probe).map_err(|e| folder(format!("cannot write in it ({e})")))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Checks, before long work, that `path` can take an output file: its real
+/// target (links followed) is absent or a regular file, and the folder it is
+/// in exists and is writable.
+pub fn check_output(path: &Path) -> Result<(), IoError> {
+    let target = output_target(path)?;
+    check_folder(&folder_of(&target))
+}
+
+/// Checks, before long work, that `dir` can take output files: it is created
+/// if absent (with its parents), must be a folder, and must be writable.
+pub fn check_output_dir(dir: &Path) -> Result<(), IoError> {
+    if let Ok(m) = std::fs::metadata(dir)
+        && !m.is_dir()
+    {
+        return Err(IoError::Folder {
+            path: dir.to_owned(),
+            message: "exists and is not a folder".into(),
+        });
+    }
+    create_dir(dir)?;
+    check_folder(dir)
+}
+
+/// Writes `contents` to `path` atomically: a temporary file beside the real
+/// target ([`output_target`]: a link is followed, not replaced; a directory or
+/// device is refused), flushed, then renamed over it.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), IoError> {
+    let target = output_target(path)?;
     let os = |source| IoError::Os {
         path: path.to_owned(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
+    let dir = folder_of(&target);
+    let name = target
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
@@ -49,7 +208,7 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), IoError> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(contents)?;
         f.sync_all()?;
-        std::fs::rename(&tmp, path)
+        std::fs::rename(&tmp, &target)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -65,7 +224,11 @@ pub fn create_dir(path: &Path) -> Result<(), IoError> {
     })
 }
 
-/// Parses CSV text with exactly the columns `header` (in order) of finite numbers.
+/// At most this many data rows in one CSV input (memory follows them).
+pub const MAX_CSV_ROWS: usize = 10_000_000;
+
+/// Parses CSV text with exactly the columns `header` (in order) of finite
+/// numbers, at most [`MAX_CSV_ROWS`] rows.
 pub fn parse_numeric_csv(
     text: &str,
     header: &[&str],
@@ -120,6 +283,12 @@ pub fn parse_numeric_csv(
     }
     let mut rows = Vec::new();
     for (i, line) in lines {
+        if rows.len() == MAX_CSV_ROWS {
+            return Err(err(
+                i + 1,
+                format!("more than {MAX_CSV_ROWS} rows: split the input into smaller files"),
+            ));
+        }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != header.len() {
             return Err(err(
@@ -145,6 +314,213 @@ pub fn parse_numeric_csv(
         rows.push(row);
     }
     Ok(rows)
+}
+
+/// The manifest of a run folder ([`MANIFEST`]): which run wrote it, with
+/// what settings, and every file it wrote (paths relative to the folder).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Manifest {
+    /// [`MANIFEST_FORMAT`].
+    pub format: String,
+    /// Unique id of the run (process id and start time).
+    pub run_id: String,
+    /// `running` while the run writes, `complete` once it finished.
+    pub status: String,
+    /// The run's settings (seed, options), as the caller gave them.
+    pub settings: serde_json::Value,
+    /// Every file the run wrote, relative to the folder.
+    pub files: Vec<String>,
+}
+
+/// Name of the manifest file of a run folder.
+pub const MANIFEST: &str = "manifest.json";
+/// Name of the lock file of a run folder (held while a run writes).
+pub const LOCK: &str = ".feasible.lock";
+/// Format tag of [`Manifest`].
+pub const MANIFEST_FORMAT: &str = "feasible-manifest/1";
+
+/// A folder that holds the files of one run: locked while the run writes
+/// (a second run into it fails at once), with a [`Manifest`] that lists every
+/// file written. Opening it refuses a folder with files no earlier run listed
+/// (foreign files) and removes the files of the earlier run, so that the
+/// folder never mixes two runs; the manifest is rewritten before each file
+/// (status `running`) and marked `complete` by [`RunFolder::finish`].
+pub struct RunFolder {
+    dir: PathBuf,
+    /// Holds the lock until dropped.
+    _lock: std::fs::File,
+    manifest: std::sync::Mutex<Manifest>,
+}
+
+/// Every file below `dir`, relative to it, except the lock and the manifest.
+fn files_below(dir: &Path) -> Result<Vec<String>, IoError> {
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let here = dir.join(&rel);
+        let entries = std::fs::read_dir(&here).map_err(|source| IoError::Os {
+            path: here.clone(),
+            source,
+        })?;
+        for entry in entries {
+            let entry = entry.map_err(|source| IoError::Os {
+                path: here.clone(),
+                source,
+            })?;
+            let rel = rel.join(entry.file_name());
+            if entry.file_type().is_ok_and(|t| t.is_dir()) {
+                stack.push(rel);
+            } else {
+                let name = rel.to_string_lossy().replace('\\', "/");
+                if name != LOCK && name != MANIFEST {
+                    out.push(name);
+                }
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+impl RunFolder {
+    /// Creates (if needed), checks and locks `dir` for a run with `settings`.
+    pub fn open(dir: &Path, settings: serde_json::Value) -> Result<Self, IoError> {
+        let folder = |message: String| IoError::Folder {
+            path: dir.to_owned(),
+            message,
+        };
+        check_output_dir(dir)?;
+        let lock_path = dir.join(LOCK);
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(|source| IoError::Os {
+                path: lock_path.clone(),
+                source,
+            })?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(folder(
+                    "another run is writing into this folder (it holds .feasible.lock); wait for it or choose another folder".into(),
+                ));
+            }
+            Err(std::fs::TryLockError::Error(e)) => {
+                return Err(folder(format!("cannot lock {LOCK}: {e}")));
+            }
+        }
+        let manifest_path = dir.join(MANIFEST);
+        let previous: Vec<String> = match std::fs::read_to_string(&manifest_path) {
+            Ok(text) => serde_json::from_str::<Manifest>(&text)
+                .map_err(|e| {
+                    folder(format!(
+                        "{MANIFEST} is not a run manifest ({e}); remove it or choose another folder"
+                    ))
+                })?
+                .files,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+            Err(source) => {
+                return Err(IoError::Os {
+                    path: manifest_path,
+                    source,
+                });
+            }
+        };
+        let foreign: Vec<String> = files_below(dir)?
+            .into_iter()
+            .filter(|f| !previous.contains(f))
+            .collect();
+        if !foreign.is_empty() {
+            let shown: Vec<&str> = foreign.iter().take(5).map(String::as_str).collect();
+            return Err(folder(format!(
+                "holds {} file(s) that no earlier run listed in {MANIFEST} ({}{}): choose an empty folder or remove them",
+                foreign.len(),
+                shown.join(", "),
+                if foreign.len() > shown.len() {
+                    ", ..."
+                } else {
+                    ""
+                }
+            )));
+        }
+        for f in &previous {
+            let path = dir.join(f);
+            match std::fs::remove_file(&path) {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                    return Err(IoError::Os { path, source: e });
+                }
+                _ => {}
+            }
+            if let Some(parent) = Path::new(f).parent()
+                && !parent.as_os_str().is_empty()
+            {
+                // Only succeeds once the subfolder is empty.
+                let _ = std::fs::remove_dir(dir.join(parent));
+            }
+        }
+        let started = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos());
+        let run = Self {
+            dir: dir.to_owned(),
+            _lock: lock,
+            manifest: std::sync::Mutex::new(Manifest {
+                format: MANIFEST_FORMAT.into(),
+                run_id: format!("{}-{started:x}", std::process::id()),
+                status: "running".into(),
+                settings,
+                files: Vec::new(),
+            }),
+        };
+        run.save_manifest(&run.lock_manifest())?;
+        Ok(run)
+    }
+
+    /// The folder.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn lock_manifest(&self) -> std::sync::MutexGuard<'_, Manifest> {
+        self.manifest.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    fn save_manifest(&self, m: &Manifest) -> Result<(), IoError> {
+        let json = serde_json::to_string_pretty(m).map_err(|e| IoError::Folder {
+            path: self.dir.clone(),
+            message: format!("{MANIFEST}: {e}"),
+        })?;
+        write_atomic(&self.dir.join(MANIFEST), json.as_bytes())
+    }
+
+    /// Lists `rel` (a path relative to the folder) in the manifest before a
+    /// file is written there by other code.
+    pub fn record(&self, rel: &str) -> Result<(), IoError> {
+        let mut m = self.lock_manifest();
+        if !m.files.iter().any(|f| f == rel) {
+            m.files.push(rel.to_owned());
+            self.save_manifest(&m)?;
+        }
+        Ok(())
+    }
+
+    /// Writes `contents` to `rel` (relative to the folder) atomically,
+    /// listed in the manifest first.
+    pub fn write(&self, rel: &str, contents: &[u8]) -> Result<(), IoError> {
+        self.record(rel)?;
+        write_atomic(&self.dir.join(rel), contents)
+    }
+
+    /// Marks the manifest `complete` and releases the lock; returns it.
+    pub fn finish(self) -> Result<Manifest, IoError> {
+        let mut m = self.lock_manifest().clone();
+        m.status = "complete".into();
+        m.files.sort();
+        self.save_manifest(&m)?;
+        Ok(m)
+    }
 }
 
 #[cfg(test)]
@@ -188,5 +564,80 @@ mod tests {
         write_atomic(&p, b"two").unwrap();
         assert_eq!(std::fs::read(&p).unwrap(), b"two");
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn writes_follow_links_and_refuse_special_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("target.json");
+        let link = dir.path().join("link.json");
+        std::fs::write(&target, b"old").unwrap();
+        std::os::unix::fs::symlink("target.json", &link).unwrap();
+        check_output(&link).unwrap();
+        write_atomic(&link, b"new").unwrap();
+        assert!(
+            std::fs::symlink_metadata(&link)
+                .unwrap()
+                .file_type()
+                .is_symlink()
+        );
+        assert_eq!(std::fs::read(&target).unwrap(), b"new");
+        let e = write_atomic(Path::new("/dev/null"), b"x")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not a regular file"), "{e}");
+        let e = check_output(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("a directory"), "{e}");
+        let e = check_output(&dir.path().join("no/such.json"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no such folder"), "{e}");
+        let e = check_output_dir(&target).unwrap_err().to_string();
+        assert!(e.contains("not a folder"), "{e}");
+    }
+
+    #[test]
+    fn run_folder_locks_lists_and_replaces_its_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("run");
+        let run = RunFolder::open(&out, serde_json::json!({"seed": 1})).unwrap();
+        let e = RunFolder::open(&out, serde_json::json!({}))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("another run"), "{e}");
+        run.write("a.txt", b"1").unwrap();
+        run.write("sub/b.txt", b"1").unwrap_err(); // the subfolder is the caller's
+        create_dir(&out.join("sub")).unwrap();
+        run.write("sub/b.txt", b"1").unwrap();
+        let m = run.finish().unwrap();
+        assert_eq!(m.files, ["a.txt", "sub/b.txt"]);
+        // A second run removes what the first wrote and it does not.
+        let run = RunFolder::open(&out, serde_json::json!({"seed": 2})).unwrap();
+        assert!(!out.join("a.txt").exists() && !out.join("sub").exists());
+        run.write("c.txt", b"2").unwrap();
+        run.finish().unwrap();
+        std::fs::write(out.join("mine.txt"), b"user").unwrap();
+        let e = RunFolder::open(&out, serde_json::json!({}))
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("mine.txt") && e.contains("no earlier run"),
+            "{e}"
+        );
+        assert!(out.join("c.txt").exists());
+    }
+
+    #[test]
+    fn csv_rows_are_bounded() {
+        let mut text = String::from("x\n");
+        for _ in 0..=MAX_CSV_ROWS {
+            text.push_str("1\n");
+        }
+        let e = parse_numeric_csv(&text, &["x"], "in")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("more than 10000000 rows"), "{e}");
     }
 }
