@@ -11,7 +11,10 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use feasible::api::{AnyModel, AnyScenario, acc_run};
-use feasible::io::{create_dir, parse_numeric_csv, write_atomic};
+use feasible::io::{
+    BROKEN_PIPE_EXIT, IoError, check_output, check_output_dir, create_dir, parse_numeric_csv,
+    write_atomic,
+};
 use feasible::learn::{format_evaluation, format_table};
 use feasible::systems::car::run_overtaking;
 use feasible::systems::unicycle::figures::{
@@ -351,6 +354,7 @@ fn load_scenario(name: &str) -> Result<AnyScenario> {
 }
 
 fn run_simulate(args: SimulateArgs) -> Result<()> {
+    check_output_dir(&args.out)?;
     let scenario = load_scenario(&args.scenario)?;
     let model = load_model(&scenario, &args.constraint)?;
     if let AnyScenario::Robot(robot) = &scenario {
@@ -463,6 +467,8 @@ fn run_simulate_robot(
         })
         .collect();
     let title = format!("{}: {controller_name}, seed {}", scenario.name, args.seed);
+    // Printed once every file is written.
+    let mut lines = String::new();
     if args.all_destinations {
         let mut table = String::from(
             "case,destination_x,destination_y,feasible,infeasible_at,min_clearance,arrived,arrival_time,final_distance,outcome\n",
@@ -482,7 +488,7 @@ fn run_simulate_robot(
                 t.final_distance,
                 t.outcome().name()
             ));
-            println!("{name}: {}", t.summary());
+            lines.push_str(&format!("{name}: {}\n", t.summary()));
         }
         write_file(&args.out, "outcomes.csv", table.as_bytes())?;
         let facts: Vec<serde_json::Value> = trajectories
@@ -495,10 +501,10 @@ fn run_simulate_robot(
             serde_json::to_string_pretty(&serde_json::json!({ "cases": facts }))?.as_bytes(),
         )?;
         let ok = trajectories.iter().filter(|(_, t)| t.succeeded()).count();
-        println!(
-            "{ok}/{} cases feasible, clear and arrived",
+        lines.push_str(&format!(
+            "{ok}/{} cases feasible, clear and arrived\n",
             trajectories.len()
-        );
+        ));
     } else {
         let run = &trajectories[0].1;
         write_file(&args.out, "trajectory.csv", trajectory_csv(run).as_bytes())?;
@@ -507,7 +513,7 @@ fn run_simulate_robot(
             "summary.json",
             serde_json::to_string_pretty(&run.run_summary())?.as_bytes(),
         )?;
-        println!("{}", run.summary());
+        lines.push_str(&format!("{}\n", run.summary()));
     }
     write_file(
         &args.out,
@@ -519,6 +525,7 @@ fn run_simulate_robot(
         "controls.svg",
         controls_svg(&scenario, &title, &runs, args.relax_bounds)?.as_bytes(),
     )?;
+    print!("{lines}");
     Ok(())
 }
 
@@ -555,6 +562,10 @@ fn run_label(args: LabelArgs) -> Result<()> {
 }
 
 fn run_train(args: TrainArgs) -> Result<()> {
+    check_output(&args.out)?;
+    if let Some(dir) = &args.figures {
+        check_output_dir(dir)?;
+    }
     let pool = thread_pool(args.threads)?;
     let scenario = load_scenario(&args.scenario)?;
     if args.figures.is_some() && !matches!(scenario, AnyScenario::Robot(_)) {
@@ -571,14 +582,7 @@ fn run_train(args: TrainArgs) -> Result<()> {
     })?;
     reporter.finish();
     let model = &trained.model;
-    print!("{}", format_table(model.table(), model.evaluation()));
-    println!(
-        "features: {}; surfaces in the QP: {} (combine = {:?}); {:.1} s",
-        trained.features,
-        model.hypersurfaces().len(),
-        model.settings().combine,
-        reporter.elapsed()
-    );
+    let seconds = reporter.elapsed();
     model.save(&args.out)?;
     if let (Some(dir), AnyScenario::Robot(robot), Some(samples)) =
         (&args.figures, &scenario, &trained.robot_samples)
@@ -596,6 +600,13 @@ fn run_train(args: TrainArgs) -> Result<()> {
             write_file(dir, &format!("training_iter{}.svg", k + 1), svg.as_bytes())?;
         }
     }
+    print!("{}", format_table(model.table(), model.evaluation()));
+    println!(
+        "features: {}; surfaces in the QP: {} (combine = {:?}); {seconds:.1} s",
+        trained.features,
+        model.hypersurfaces().len(),
+        model.settings().combine,
+    );
     println!("model written to {}", args.out.display());
     Ok(())
 }
@@ -694,6 +705,9 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
     }
     if args.grid_samples == 0 {
         bail!("--grid-samples must be at least 1");
+    }
+    if let Some(dir) = &args.out {
+        check_output_dir(dir)?;
     }
     let pool = thread_pool(args.threads)?;
     let any = load_scenario(&args.scenario)?;
@@ -906,6 +920,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of standard output went away: the files are written, end quietly.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<IoError>()
+                    .is_some_and(IoError::is_broken_pipe)
+            }) =>
+        {
+            ExitCode::from(BROKEN_PIPE_EXIT)
+        }
         Err(e) => {
             // Library errors already print their cause; show each link of the chain once.
             let mut message = String::new();
