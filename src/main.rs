@@ -212,6 +212,21 @@ struct LabelArgs {
     constraint: Option<String>,
 }
 
+/// `println!` to the checked standard output ([`feasible::io::print`]): a
+/// closed pipe or a full disk is an error, never a panic.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        feasible::io::print(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` to the checked standard output (see [`outln`]).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        feasible::io::print(&format!($($arg)*))
+    };
+}
+
 fn parse_features(s: &str) -> Result<String, String> {
     use feasible::systems::car::CarFeatures;
     use feasible::systems::unicycle::RobotFeatures;
@@ -380,7 +395,7 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
                 "summary.json",
                 serde_json::to_string_pretty(&report)?.as_bytes(),
             )?;
-            println!("{}", report.summary());
+            outln!("{}", report.summary())?;
         }
         AnyScenario::Acc(acc) => {
             let (traj, summary) = acc_run(acc, model.as_ref())?;
@@ -397,7 +412,7 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
                 "summary.json",
                 serde_json::to_string_pretty(&traj.run_summary())?.as_bytes(),
             )?;
-            println!("{summary}");
+            outln!("{summary}")?;
         }
         AnyScenario::Robot(_) => {}
     }
@@ -525,7 +540,7 @@ fn run_simulate_robot(
         "controls.svg",
         controls_svg(&scenario, &title, &runs, args.relax_bounds)?.as_bytes(),
     )?;
-    print!("{lines}");
+    out!("{lines}")?;
     Ok(())
 }
 
@@ -557,7 +572,7 @@ fn run_label(args: LabelArgs) -> Result<()> {
     for l in labels {
         out.push_str(&format!("{l}\n"));
     }
-    print!("{out}");
+    out!("{out}")?;
     Ok(())
 }
 
@@ -600,14 +615,14 @@ fn run_train(args: TrainArgs) -> Result<()> {
             write_file(dir, &format!("training_iter{}.svg", k + 1), svg.as_bytes())?;
         }
     }
-    print!("{}", format_table(model.table(), model.evaluation()));
-    println!(
+    out!("{}", format_table(model.table(), model.evaluation()))?;
+    outln!(
         "features: {}; surfaces in the QP: {} (combine = {:?}); {seconds:.1} s",
         trained.features,
         model.hypersurfaces().len(),
         model.settings().combine,
-    );
-    println!("model written to {}", args.out.display());
+    )?;
+    outln!("model written to {}", args.out.display())?;
     Ok(())
 }
 
@@ -618,7 +633,7 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     let model = scenario.load_model(&args.constraint)?;
     let e = scenario.evaluate(&model, args.samples, args.seed)?;
-    println!("{}", format_evaluation(&e));
+    outln!("{}", format_evaluation(&e))?;
     Ok(())
 }
 
@@ -629,9 +644,9 @@ fn run_bench(args: BenchArgs) -> Result<()> {
     })?;
     reporter.finish();
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?)?;
     } else {
-        print!("{}", report.to_text());
+        out!("{}", report.to_text())?;
     }
     Ok(())
 }
@@ -649,40 +664,44 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     let reporter = Reporter::new("reproduce", false);
     let r = feasible::report::reproduce::reproduce(&opts, &|phase| reporter.tick(phase, 0, 0))?;
     reporter.finish();
-    println!("Table I (robot-regular):");
-    print!("{}", format_table(&r.regular.table, &r.regular.evaluation));
-    println!(
+    outln!("Table I (robot-regular):")?;
+    out!("{}", format_table(&r.regular.table, &r.regular.evaluation))?;
+    outln!(
         "Table I with {} features (our default):",
         r.regular_default.features
-    );
-    print!(
+    )?;
+    out!(
         "{}",
         format_table(&r.regular_default.table, &r.regular_default.evaluation)
-    );
-    println!("Table II (robot-irregular):");
-    print!(
+    )?;
+    outln!("Table II (robot-irregular):")?;
+    out!(
         "{}",
         format_table(&r.irregular.table, &r.irregular.evaluation)
-    );
-    println!(
+    )?;
+    outln!(
         "Table II with {} features (our default):",
         r.irregular_default.features
-    );
-    print!(
+    )?;
+    out!(
         "{}",
         format_table(&r.irregular_default.table, &r.irregular_default.evaluation)
-    );
+    )?;
     for c in feasible::report::reproduce::summarize(&r.outcomes) {
-        println!(
+        outln!(
             "{} {}: {}/{} runs feasible, clear and arrived; {} with an infeasible QP",
-            c.scenario, c.controller, c.succeeded, c.runs, c.infeasible
-        );
+            c.scenario,
+            c.controller,
+            c.succeeded,
+            c.runs,
+            c.infeasible
+        )?;
     }
-    println!(
+    outln!(
         "report: {} ({:.1} s)",
         args.out.join("report.html").display(),
         r.seconds
-    );
+    )?;
     Ok(())
 }
 
@@ -872,24 +891,24 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
             write_file(dir, "montecarlo.svg", svg.as_bytes())?;
         }
         if args.json {
-            println!("{}", serde_json::json!({ "controllers": result.summaries }));
+            outln!("{}", serde_json::json!({ "controllers": result.summaries }))?;
         } else {
             let mix = args
                 .mix
                 .as_ref()
                 .map(|m| format!(" (types mixed with {m}'s)"))
                 .unwrap_or_default();
-            println!(
+            outln!(
                 "{}{mix}: {} episodes, seed {}",
                 scenario.name, args.episodes, args.seed
-            );
-            print!("{}", mc::format_summaries(&result.summaries));
+            )?;
+            out!("{}", mc::format_summaries(&result.summaries))?;
             if let Some(dir) = &args.out {
-                println!(
+                outln!(
                     "written: {}, {}",
                     dir.join("montecarlo.svg").display(),
                     dir.join("episodes.csv").display()
-                );
+                )?;
             }
         }
         Ok(())
