@@ -680,9 +680,17 @@ impl AnyScenario {
             Some(AnyModel::Robot(m)) => vec![constraint_for(m, s)?],
             _ => Vec::new(),
         };
+        let moved;
+        let s = match opts.destination {
+            Some(d) => {
+                moved = s.with_destination(d)?;
+                &moved
+            }
+            None => s,
+        };
         let spec = RobotRunSpec {
             start: s.start,
-            destination: opts.destination.unwrap_or(s.destination),
+            destination: s.destination,
             seed: opts.seed,
             relax_bounds: opts.relax_bounds,
         };

@@ -218,6 +218,17 @@ pub enum ControlError {
     /// A setting is out of range.
     #[error("{0}")]
     Settings(String),
+    /// More rows or variables in one QP than [`MAX_QP_SIZE`] (memory grows
+    /// with their square).
+    #[error(
+        "the QP has {rows} rows and {vars} variables (one hard row and one relaxation per sensed unsafe set): at most {MAX_QP_SIZE} each"
+    )]
+    TooLarge {
+        /// Rows of the QP.
+        rows: usize,
+        /// Variables of the QP.
+        vars: usize,
+    },
     /// The work was cancelled ([`crate::learn::problem::request_cancel`]).
     #[error("cancelled")]
     Cancelled,
@@ -303,12 +314,20 @@ pub enum SolvePath {
     Cold,
 }
 
+/// Most rows, and most variables, of one QP: the solver's buffers grow with
+/// their square (2048 take about 200 MB), so a larger QP is an error
+/// ([`ControlError::TooLarge`]) rather than an allocation that aborts.
+pub const MAX_QP_SIZE: usize = 2048;
+
 impl<const M: usize> CbfQp<M> {
     /// A QP whose buffers hold `hard_rows` hard rows and `clf_rows` CLF rows
-    /// before they grow (growth happens only when more rows arrive).
+    /// before they grow (growth happens only when more rows arrive, up to
+    /// [`MAX_QP_SIZE`]).
     pub fn new(settings: CbfQpSettings<M>, hard_rows: usize, clf_rows: usize) -> Self {
-        let rows = settings.bounds.rows() + hard_rows + clf_rows;
-        let vars = M + clf_rows + hard_rows;
+        let rows = (settings.bounds.rows() + hard_rows + clf_rows).min(MAX_QP_SIZE);
+        let vars = (M + clf_rows + hard_rows).min(MAX_QP_SIZE);
+        let hard_rows = hard_rows.min(MAX_QP_SIZE);
+        let clf_rows = clf_rows.min(MAX_QP_SIZE);
         Self {
             separable_base: Separable::base(&settings),
             settings,
@@ -549,6 +568,9 @@ impl<const M: usize> CbfQp<M> {
         }
         self.assemble();
         let (n, m) = (self.diagonal.len(), self.b.len());
+        if n > MAX_QP_SIZE || m > MAX_QP_SIZE {
+            return Err(ControlError::TooLarge { rows: m, vars: n });
+        }
         if n > self.solver.max_vars() || m > self.solver.max_rows() {
             // More rows than sized for: grow once, then reuse.
             self.solver =

@@ -201,6 +201,21 @@ where
     (a.finish(), b.finish(), samples.len())
 }
 
+/// Longest label horizon (QPs in a row) accepted anywhere: by the scenario
+/// files, `label --horizon` and the Python `horizon=`.
+pub const MAX_HORIZON: usize = 1_000_000;
+
+/// `Ok` for a horizon in `1..=MAX_HORIZON`, else the message.
+pub fn check_horizon(horizon: usize) -> Result<(), String> {
+    if (1..=MAX_HORIZON).contains(&horizon) {
+        Ok(())
+    } else {
+        Err(format!(
+            "horizon {horizon}: expected 1 to {MAX_HORIZON} steps"
+        ))
+    }
+}
+
 /// Labels many samples in parallel with the rows of `surfaces`; the result
 /// does not depend on the thread count. `horizon` overrides the problem's.
 /// Stops with [`ControlError::Cancelled`] after [`request_cancel`].
@@ -258,6 +273,7 @@ where
 {
     let learned = learned_of(problem, surfaces);
     let horizon = horizon.unwrap_or_else(|| problem.horizon());
+    check_horizon(horizon).map_err(ControlError::Settings)?;
     // Chunks of at least 256 samples amortise the per-task QP set-up.
     samples
         .par_iter()

@@ -349,6 +349,17 @@ impl Checker<'_> {
         }
     }
 
+    /// A label horizon in `1..=`[`crate::learn::problem::MAX_HORIZON`].
+    pub fn horizon(&self, field: &str, n: usize) -> Result<(), ScenarioError> {
+        crate::learn::problem::check_horizon(n).map_err(|_| {
+            self.invalid(
+                field,
+                n,
+                &format!("1 to {} steps", crate::learn::problem::MAX_HORIZON),
+            )
+        })
+    }
+
     /// Finite and of magnitude at most [`MAX_MAGNITUDE`].
     pub fn finite(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
         if v.is_finite() && v.abs() <= MAX_MAGNITUDE {

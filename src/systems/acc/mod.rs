@@ -73,9 +73,10 @@ impl AccScenario {
             return Err(ck.invalid("start", format!("{:?}", s.start), "a safe start: z >= T v"));
         }
         // alpha(b) = k b acts through one step: k dt > 1 overshoots b = 0 in a step.
-        if s.dt * s.k > 1.0 || s.horizon == 0 {
-            return Err(ck.invalid("dt", s.dt, "at most 1 / k (and horizon >= 1)"));
+        if s.dt * s.k > 1.0 {
+            return Err(ck.invalid("dt", s.dt, "at most 1 / k"));
         }
+        ck.horizon("horizon", s.horizon)?;
         ck.interval("speed", s.speed)?;
         ck.interval("gap", s.gap)?;
         ck.interval("generalization_gap", s.generalization_gap)?;

@@ -450,9 +450,10 @@ impl DrivingScenario {
             ));
         }
         let t = &self.training;
-        if t.horizon == 0 {
-            return Err(bad("training.horizon", "0".into(), "at least 1"));
+        crate::systems::Checker {
+            source_name: &self.source_name,
         }
+        .horizon("training.horizon", t.horizon)?;
         range("training.dx", t.dx)?;
         range("training.generalization_dx", t.generalization_dx)?;
         range("training.y", t.y)?;

@@ -530,6 +530,23 @@ pub struct MonteCarloResult {
     pub summaries: Vec<ControllerSummary>,
 }
 
+/// Most episodes of one run: each keeps its map and its outcomes in memory
+/// until the summaries are made.
+pub const MAX_EPISODES: usize = 1_000_000;
+
+/// `Ok` for `1..=`[`MAX_EPISODES`] episodes (checked by [`run`]; callers
+/// check before training their controllers).
+pub fn check_episodes(episodes: usize) -> Result<(), MonteCarloError> {
+    if (1..=MAX_EPISODES).contains(&episodes) {
+        Ok(())
+    } else {
+        Err(MonteCarloError::Invalid {
+            field: "episodes".into(),
+            message: format!("{episodes}: expected 1 to {MAX_EPISODES}"),
+        })
+    }
+}
+
 /// Runs every controller on `settings.episodes` random episodes, in parallel on
 /// the current rayon pool; `progress` is called once per finished episode.
 pub fn run(
@@ -539,6 +556,7 @@ pub fn run(
     progress: &(dyn Fn() + Sync),
 ) -> Result<MonteCarloResult, MonteCarloError> {
     settings.map.validate()?;
+    check_episodes(settings.episodes)?;
     if controllers.is_empty() {
         return Err(MonteCarloError::Invalid {
             field: "controllers".into(),

@@ -331,6 +331,7 @@ impl Scenario {
             finite(&format!("cases[{i}].destination[1]"), c.destination[1])?;
         }
         self.check_positions()?;
+        self.check_destinations_leave_start()?;
         // The class-K functions alpha(b) = p b act through one zero-order-hold
         // step: with p dt > 1 the sampled barrier can overshoot zero in a single
         // step (explicit Euler of b' = -p b), so the step is bounded by the gains.
@@ -355,9 +356,7 @@ impl Scenario {
             }
             finite("training.at[0]", t.at[0])?;
             finite("training.at[1]", t.at[1])?;
-            if t.horizon == 0 {
-                return Err(self.invalid("training.horizon", 0, "at least 1 step"));
-            }
+            ck.horizon("training.horizon", t.horizon)?;
             interval("training.band", t.band)?;
             non_negative("training.band[0]", t.band[0])?;
             interval("training.generalization_band", t.generalization_band)?;
@@ -513,6 +512,42 @@ impl Scenario {
                 )
             })
             .collect()
+    }
+
+    /// This scenario with the destination `d`, checked as the file's
+    /// `destination` is (finite and at most 1e9, outside every safe disk,
+    /// farther than `arrival_radius` from the start): the one check of the
+    /// file, `simulate --destination` and Python's `destination=`.
+    pub fn with_destination(&self, d: [f64; 2]) -> Result<Scenario, ScenarioError> {
+        let mut s = self.clone();
+        s.destination = d;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// A destination within `arrival_radius` of its start would "arrive" at t = 0.
+    fn check_destinations_leave_start(&self) -> Result<(), ScenarioError> {
+        let main = ("destination".to_owned(), self.start, self.destination);
+        let cases = self.cases.iter().enumerate().map(|(i, c)| {
+            (
+                format!("cases[{i}].destination"),
+                self.case_start(c),
+                c.destination,
+            )
+        });
+        for (field, start, d) in std::iter::once(main).chain(cases) {
+            if (d[0] - start[0]).hypot(d[1] - start[1]) <= self.arrival_radius {
+                return Err(self.invalid(
+                    &field,
+                    format!("({}, {})", d[0], d[1]),
+                    &format!(
+                        "a point farther than arrival_radius = {} m from the start ({}, {})",
+                        self.arrival_radius, start[0], start[1]
+                    ),
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The start state of a case.
