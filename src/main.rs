@@ -425,6 +425,9 @@ fn run_simulate_robot(
     model: Option<&AnyModel>,
 ) -> Result<()> {
     let mut scenario = robot.clone();
+    if let Some(d) = args.destination {
+        scenario = scenario.with_destination(d)?;
+    }
     if let Some(w) = args.detour_clearance {
         scenario.closed_loop.detour_clearance = (w != 0.0).then_some(w);
         scenario.validate()?;
@@ -460,7 +463,7 @@ fn run_simulate_robot(
             .map(|c| (c.name.clone(), scenario.case_start(c), c.destination))
             .collect()
     } else {
-        let d = args.destination.unwrap_or(scenario.destination);
+        let d = scenario.destination;
         vec![(format!("({}, {})", d[0], d[1]), scenario.start, d)]
     };
     let mut trajectories = Vec::new();
@@ -707,9 +710,7 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
 
 fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
     use feasible::systems::unicycle::montecarlo as mc;
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
+    mc::check_episodes(args.episodes)?;
     if !(args.braking_gain.is_finite() && args.braking_gain > 0.0) {
         bail!("--braking-gain must be a positive number");
     }
