@@ -15,7 +15,7 @@
 //! ([`Verdict`]; the rules are in the report's glossary), then our additions.
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -25,7 +25,7 @@ use crate::core::barrier::HocbfError;
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
 use crate::core::simulate::SimError;
-use crate::io::{IoError, create_dir, write_atomic};
+use crate::io::{IoError, RunFolder};
 use crate::learn::feedback::Combine;
 use crate::learn::model::{ModelError, ModelMeta, model_file};
 use crate::learn::{Evaluation, IterationRow, LearnError, LearnSettings, Measured, Trained, train};
@@ -35,7 +35,8 @@ use crate::systems::acc::figures::{
     AccFigureError, SafeSetComparison, acc_run_svg, compare_safe_sets, safe_set_svg,
 };
 use crate::systems::car::{
-    CarFeatures, CarLearning, DrivingScenario, OvertakingReport, car_model_file, run_overtaking,
+    CarFeatures, CarLearning, DrivingScenario, OvertakingReport, car_model_file,
+    run::OVERTAKING_FILES, run_overtaking,
 };
 use crate::systems::unicycle::figures::{
     ControllerRuns, LabelledRun, comparison_map_svg, controls_svg, runs_map_svg,
@@ -417,6 +418,7 @@ fn run_study(
     scenario: &Scenario,
     features: RobotFeatures,
     opts: &ReproduceOptions,
+    folder: &RunFolder,
 ) -> Result<Studied, ReportError> {
     let (setting, learn) = training_setup(scenario)?;
     let setting = setting.with_features(features);
@@ -435,12 +437,12 @@ fn run_study(
         settings: learn.clone(),
     };
     let model = robot_model_file(scenario, &setting, &learn, &trained, opts.seed);
-    write_atomic(
-        &opts.out.join(format!(
+    folder.write(
+        &format!(
             "model_{}{}.json",
             scenario.name,
             suffix(setting.features.key())
-        )),
+        ),
         model.to_json()?.as_bytes(),
     )?;
     Ok(Studied {
@@ -479,6 +481,7 @@ fn driving_with(
 fn run_driving_study(
     driving: &DrivingScenario,
     opts: &ReproduceOptions,
+    folder: &RunFolder,
 ) -> Result<DrivingStudied, ReportError> {
     let learn = scaled(driving.training.learn_settings(), opts.quick);
     let t0 = Instant::now();
@@ -486,10 +489,8 @@ fn run_driving_study(
     let train_seconds = t0.elapsed().as_secs_f64();
     let model = car_model_file(driving, &learn, &trained, opts.seed);
     let key = driving.training.features.key();
-    write_atomic(
-        &opts
-            .out
-            .join(format!("model_{}{}.json", driving.name, suffix(key))),
+    folder.write(
+        &format!("model_{}{}.json", driving.name, suffix(key)),
         model.to_json()?.as_bytes(),
     )?;
     Ok(DrivingStudied {
@@ -717,7 +718,16 @@ pub fn reproduce(
     progress: &dyn Fn(&str),
 ) -> Result<Reproduction, ReportError> {
     let t0 = Instant::now();
-    create_dir(&opts.out)?;
+    // One folder, one run: locked while it writes, with a manifest of every file.
+    let folder = RunFolder::open(
+        &opts.out,
+        serde_json::json!({
+            "command": "reproduce",
+            "seed": opts.seed,
+            "quick": opts.quick,
+            "sensor_seeds": opts.sensor_seeds,
+        }),
+    )?;
     let regular = Scenario::load("robot-regular")?;
     let irregular = Scenario::load("robot-irregular")?;
     let (setting_reg, _) = training_setup(&regular)?;
@@ -746,14 +756,8 @@ pub fn reproduce(
             ..spec.clone()
         },
     )?;
-    write_atomic(
-        &opts.out.join("fig4_plain.csv"),
-        trajectory_csv(&plain).as_bytes(),
-    )?;
-    write_atomic(
-        &opts.out.join("fig4_relaxed.csv"),
-        trajectory_csv(&relaxed).as_bytes(),
-    )?;
+    folder.write(&"fig4_plain.csv", trajectory_csv(&plain).as_bytes())?;
+    folder.write(&"fig4_relaxed.csv", trajectory_csv(&relaxed).as_bytes())?;
     let end = plain
         .steps
         .last()
@@ -845,7 +849,7 @@ pub fn reproduce(
 
     // Table I and Fig. 5, with the paper's features and with the default ones.
     stages.start("Table I (robot-regular, paper features)");
-    let reg = run_study(&regular, RobotFeatures::Relative, opts)?;
+    let reg = run_study(&regular, RobotFeatures::Relative, opts, &folder)?;
     figures.push(scatter_figure(
         &regular,
         &reg,
@@ -856,7 +860,7 @@ pub fn reproduce(
         "Table I (robot-regular, {} features: the default)",
         reg_default.key()
     ));
-    let regd = run_study(&regular, reg_default, opts)?;
+    let regd = run_study(&regular, reg_default, opts, &folder)?;
     figures.push(scatter_figure(
         &regular,
         &regd,
@@ -934,7 +938,7 @@ pub fn reproduce(
 
     // Table II.
     stages.start("Table II (robot-irregular, paper features)");
-    let irr = run_study(&irregular, RobotFeatures::Relative, opts)?;
+    let irr = run_study(&irregular, RobotFeatures::Relative, opts, &folder)?;
     figures.push(scatter_figure(
         &irregular,
         &irr,
@@ -945,7 +949,7 @@ pub fn reproduce(
         "Table II (robot-irregular, {} features: the default)",
         irr_default.key()
     ));
-    let irrd = run_study(&irregular, irr_default, opts)?;
+    let irrd = run_study(&irregular, irr_default, opts, &folder)?;
     let irr_constraint = vec![trained_constraint(&irr.setting, &irr.trained)];
     let irrd_constraint = vec![trained_constraint(&irrd.setting, &irrd.trained)];
 
@@ -1023,12 +1027,16 @@ pub fn reproduce(
     let driving = DrivingScenario::load("overtaking")?;
     let drive_default_features = driving.training.features;
     stages.start("Fig. 8 (overtaking: training, the paper's features)");
-    let drive_paper = run_driving_study(&driving_with(&driving, CarFeatures::Relative)?, opts)?;
+    let drive_paper = run_driving_study(
+        &driving_with(&driving, CarFeatures::Relative)?,
+        opts,
+        &folder,
+    )?;
     stages.start(&format!(
         "Fig. 8 (overtaking: training, {} features: the default)",
         drive_default_features.key()
     ));
-    let drive_default = run_driving_study(&driving, opts)?;
+    let drive_default = run_driving_study(&driving, opts, &folder)?;
     stages.start("Fig. 8 (overtaking: plain and learned runs)");
     let default_name = format!("learned ({})", drive_default_features.key());
     let drive_runs = [
@@ -1055,7 +1063,11 @@ pub fn reproduce(
     let mut overtaking = Vec::new();
     for (name, what, scenario, surfaces) in drive_runs {
         let stem = file_stem(name);
-        let dir = opts.out.join(format!("overtaking_{stem}"));
+        let sub = format!("overtaking_{stem}");
+        for file in OVERTAKING_FILES {
+            folder.record(&format!("{sub}/{file}"))?;
+        }
+        let dir = opts.out.join(&sub);
         let report = run_overtaking(scenario, surfaces, &dir)?;
         for (file, shows) in [
             ("snapshots.svg", "snapshots at the paper's times"),
@@ -1093,7 +1105,7 @@ pub fn reproduce(
 
     // The ACC example.
     stages.start("ACC (adaptive cruise control: training and runs)");
-    let acc = run_acc(opts, &mut figures)?;
+    let acc = run_acc(opts, &folder, &mut figures)?;
 
     stages.start("writing the report");
     let mut reproduction = Reproduction {
@@ -1120,11 +1132,12 @@ pub fn reproduce(
     };
     reproduction.claims = claims(&reproduction);
     // Everything but the page itself is written inside the last stage.
-    write_files(&opts.out, &reproduction, &figures)?;
+    write_files(&folder, &reproduction, &figures)?;
     stages.finish();
     reproduction.stages = stages.done.clone();
     reproduction.seconds = t0.elapsed().as_secs_f64();
-    write_report(&opts.out, &reproduction, &figures)?;
+    write_report(&folder, &reproduction, &figures)?;
+    folder.finish()?;
     progress(&format!(
         "done in {:.1} s; {}",
         reproduction.seconds,
@@ -1198,7 +1211,11 @@ fn scatter_figure(
 
 /// Trains and runs the ACC example the way `examples/acc.rs` does, with the
 /// seed of the options; pushes its three figures.
-fn run_acc(opts: &ReproduceOptions, figures: &mut Vec<Figure>) -> Result<AccFacts, ReportError> {
+fn run_acc(
+    opts: &ReproduceOptions,
+    folder: &RunFolder,
+    figures: &mut Vec<Figure>,
+) -> Result<AccFacts, ReportError> {
     let (text, name) = scenario_text("acc", SystemKind::Acc)?;
     let s = AccScenario::from_toml(&text, &name)?;
     let problem = s.learning()?;
@@ -1226,10 +1243,7 @@ fn run_acc(opts: &ReproduceOptions, figures: &mut Vec<Figure>) -> Result<AccFact
         &settings,
         &trained,
     );
-    write_atomic(
-        &opts.out.join("model_acc.json"),
-        model.to_json()?.as_bytes(),
-    )?;
+    folder.write(&"model_acc.json", model.to_json()?.as_bytes())?;
     let learned = Learned {
         features: problem.features,
         surfaces: trained.final_surfaces(),
@@ -2096,7 +2110,7 @@ fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
 }
 
 /// Writes the CSV tables, `results.json`, the figures and `report.md`.
-fn write_files(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
+fn write_files(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
     for (study, paper, file) in [
         (&r.regular, &PAPER_TABLE_I, "table1.csv".to_owned()),
         (
@@ -2115,10 +2129,10 @@ fn write_files(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), R
             .into_iter()
             .map(Vec::from)
             .collect();
-        write_atomic(&out.join(file), csv_table(&TABLE_HEADER, &rows).as_bytes())?;
+        out.write(&file, csv_table(&TABLE_HEADER, &rows).as_bytes())?;
     }
-    write_atomic(
-        &out.join("closed_loop.csv"),
+    out.write(
+        &"closed_loop.csv",
         csv_table(&OUTCOME_HEADER, &outcome_rows(&r.outcomes)).as_bytes(),
     )?;
     let claims: Vec<Vec<String>> = r
@@ -2135,8 +2149,8 @@ fn write_files(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), R
             ]
         })
         .collect();
-    write_atomic(
-        &out.join("summary.csv"),
+    out.write(
+        &"summary.csv",
         csv_table(
             &["source", "claim", "paper", "ours", "verdict", "large gap"],
             &claims,
@@ -2144,20 +2158,17 @@ fn write_files(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), R
         .as_bytes(),
     )?;
     for f in figures {
-        write_atomic(&out.join(format!("{}.svg", f.stem)), f.svg.as_bytes())?;
+        out.write(&format!("{}.svg", f.stem), f.svg.as_bytes())?;
     }
     Ok(())
 }
 
 /// Writes `results.json`, `report.md` and `report.html` (after the stage times are known).
-fn write_report(out: &Path, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
-    write_atomic(
-        &out.join("results.json"),
-        serde_json::to_string_pretty(r)?.as_bytes(),
-    )?;
+fn write_report(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
+    out.write(&"results.json", serde_json::to_string_pretty(r)?.as_bytes())?;
     let doc = document(r);
-    write_atomic(&out.join("report.md"), markdown(&doc, figures).as_bytes())?;
-    write_atomic(&out.join("report.html"), html(&doc, figures).as_bytes())?;
+    out.write(&"report.md", markdown(&doc, figures).as_bytes())?;
+    out.write(&"report.html", html(&doc, figures).as_bytes())?;
     Ok(())
 }
 

@@ -168,7 +168,11 @@ pub fn overtaking_csv(scenario: &DrivingScenario, traj: &Trajectory<4, 2>) -> St
     })
 }
 
-/// Runs the scenario and writes `trajectory.csv`, `snapshots.svg` and `controls.svg` to `out_dir`.
+/// The files [`run_overtaking`] writes into its folder.
+pub const OVERTAKING_FILES: [&str; 3] = ["trajectory.csv", "snapshots.svg", "controls.svg"];
+
+/// Runs the scenario and writes [`OVERTAKING_FILES`] (`trajectory.csv`,
+/// `snapshots.svg`, `controls.svg`) to `out_dir`.
 pub fn run_overtaking(
     scenario: &DrivingScenario,
     surfaces: Option<&[crate::core::learned::Hypersurface]>,
@@ -176,8 +180,9 @@ pub fn run_overtaking(
 ) -> Result<OvertakingReport, CarRunError> {
     let (traj, report) = simulate_overtaking(scenario, surfaces)?;
     create_dir(out_dir)?;
+    let [csv_file, snapshots_file, controls_file] = OVERTAKING_FILES;
     write_atomic(
-        &out_dir.join("trajectory.csv"),
+        &out_dir.join(csv_file),
         overtaking_csv(scenario, &traj).as_bytes(),
     )?;
     let title = match surfaces {
@@ -189,9 +194,9 @@ pub fn run_overtaking(
         None => format!("{} (plain CBF-QP)", scenario.name),
     };
     let svg = snapshots_svg(scenario, &traj, &title)?;
-    write_atomic(&out_dir.join("snapshots.svg"), svg.as_bytes())?;
+    write_atomic(&out_dir.join(snapshots_file), svg.as_bytes())?;
     let svg = controls_svg(scenario, &traj, &title)?;
-    write_atomic(&out_dir.join("controls.svg"), svg.as_bytes())?;
+    write_atomic(&out_dir.join(controls_file), svg.as_bytes())?;
     Ok(report)
 }
 
