@@ -293,9 +293,13 @@ where
             names.join(", ")
         )));
     }
-    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+    let max = crate::systems::MAX_MAGNITUDE;
+    if let Some(i) = values
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= max))
+    {
         return Err(AppError::Input(format!(
-            "state {} column `{}` is {}: expected a finite number",
+            "state {} column `{}` is {:?}: expected a finite number of magnitude at most {max:e}",
             i / k,
             names[i % k],
             values[i]
@@ -307,10 +311,27 @@ where
         .collect();
     // A user's own states: labelled every time (the label cache serves the
     // repeated draws of training, and would make a timing loop measure it).
-    Ok(label_all_uncached(problem, &samples, surfaces, horizon)?
-        .into_iter()
-        .map(|l| l.as_i8())
-        .collect())
+    match label_all_uncached(problem, &samples, surfaces, horizon) {
+        Ok(labels) => Ok(labels.into_iter().map(|l| l.as_i8()).collect()),
+        Err(e) => {
+            // Name the first state that fails (labelled alone, on the error path only).
+            let bad = (0..samples.len()).find(|&i| {
+                label_all_uncached(problem, &samples[i..=i], surfaces, horizon).is_err()
+            });
+            Err(match bad {
+                Some(i) => AppError::Input(format!(
+                    "state {i} ({}): {e}",
+                    names
+                        .iter()
+                        .zip(&values[i * k..(i + 1) * k])
+                        .map(|(n, v)| format!("{n} = {v}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )),
+                None => e.into(),
+            })
+        }
+    }
 }
 
 impl AnyScenario {
@@ -742,8 +763,9 @@ pub fn acc_run(
             traj.min_clearance
         ),
         (None, Some((t, x))) => format!(
-            "{}: all QPs feasible to t = {t:.1} s; min b = z - T v {:.3} m, min gap {min_gap:.3} m; final v = {:.3} m/s, z = {:.3} m",
+            "{}: all QPs feasible to t = {t:.1} s{}; min b = z - T v {:.3} m, min gap {min_gap:.3} m; final v = {:.3} m/s, z = {:.3} m",
             traj.outcome().name(),
+            traj.relaxed_note(),
             traj.min_clearance,
             x[0],
             x[1]

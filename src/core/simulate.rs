@@ -85,7 +85,7 @@ pub struct Step<const N: usize, const M: usize> {
 }
 
 /// How a run ended (`docs/method.md`, section 9).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Within the arrival radius of the goal by `t_f` (and every QP feasible).
@@ -183,8 +183,34 @@ impl<const N: usize, const M: usize> Trajectory<N, M> {
             qp_steps: self.steps.iter().filter(|s| s.control.is_some()).count()
                 + usize::from(self.infeasible_at.is_some()),
             relaxed_steps: self.relaxed_steps(),
+            relaxed_share: self.relaxed_share(),
             conflict_steps: self.conflict_steps(),
         }
+    }
+
+    /// Share of the solved QPs with some learned row relaxed (0 without QPs).
+    pub fn relaxed_share(&self) -> f64 {
+        let solved = self.steps.iter().filter(|s| s.control.is_some()).count();
+        if solved == 0 {
+            0.0
+        } else {
+            self.relaxed_steps() as f64 / solved as f64
+        }
+    }
+
+    /// `" with the learned rows relaxed on 584 of 700 steps (83 %)"` for the
+    /// summary lines, empty when no learned row was relaxed: a run that
+    /// stayed feasible only because its learned rows were relaxed says so.
+    pub fn relaxed_note(&self) -> String {
+        let relaxed = self.relaxed_steps();
+        if relaxed == 0 {
+            return String::new();
+        }
+        let solved = self.steps.iter().filter(|s| s.control.is_some()).count();
+        format!(
+            " with the learned rows relaxed (H < 0) on {relaxed} of {solved} steps ({:.0} %)",
+            100.0 * self.relaxed_share()
+        )
     }
 
     /// Steps with some learned row relaxed (`H < 0`).
@@ -221,6 +247,8 @@ pub struct RunSummary {
     pub qp_steps: usize,
     /// Steps with some learned row relaxed (`H < 0`).
     pub relaxed_steps: usize,
+    /// `relaxed_steps` over the solved QPs.
+    pub relaxed_share: f64,
     /// Steps whose learned rows were all relaxed on conflict.
     pub conflict_steps: usize,
 }

@@ -18,6 +18,9 @@ use crate::core::learned::Hypersurface;
 use crate::learn::feedback::{IterationRow, LearnSettings, Trained};
 use crate::learn::metrics::Evaluation;
 
+/// Largest gain `pH` of a learned row a model file may carry.
+pub const MAX_P_H: f64 = 1e6;
+
 /// Format tag of the current schema.
 pub const FORMAT: &str = "feasible-model/1";
 
@@ -213,7 +216,28 @@ impl<T: Serialize + DeserializeOwned> ModelFile<T> {
         self.settings
             .validate()
             .map_err(|e| bad("settings", e.to_string()))?;
+        if self.surfaces.is_empty() {
+            return Err(bad(
+                "surfaces",
+                "[], expected at least one hypersurface (a model without one adds no row)".into(),
+            ));
+        }
         for (i, s) in self.surfaces.iter().enumerate() {
+            let q = s.quadratic.q_mat();
+            let scale = q.iter().flatten().fold(1.0_f64, |m, v| m.max(v.abs()));
+            for a in 0..q.len() {
+                for b in a + 1..q.len().min(q[a].len()) {
+                    if (q[a][b] - q[b][a]).abs() > 1e-9 * scale {
+                        return Err(bad(
+                            &format!("surfaces[{i}].quadratic.Q"),
+                            format!(
+                                "not symmetric: Q[{a}][{b}] = {} but Q[{b}][{a}] = {}",
+                                q[a][b], q[b][a]
+                            ),
+                        ));
+                    }
+                }
+            }
             if s.quadratic.dim() != d {
                 return Err(bad(
                     &format!("surfaces[{i}].quadratic"),
@@ -230,10 +254,13 @@ impl<T: Serialize + DeserializeOwned> ModelFile<T> {
                     "expected a finite number".into(),
                 ));
             }
-            if !(s.p_h.is_finite() && s.p_h > 0.0) {
+            if !(s.p_h.is_finite() && s.p_h > 0.0 && s.p_h <= MAX_P_H) {
                 return Err(bad(
                     &format!("surfaces[{i}].p_h"),
-                    format!("{} must be positive", s.p_h),
+                    format!(
+                        "{:?}, expected a positive gain of at most {MAX_P_H:e}",
+                        s.p_h
+                    ),
                 ));
             }
             if s.dual_coef.len() != s.support_vectors.len() {

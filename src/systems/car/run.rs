@@ -21,6 +21,9 @@ use crate::systems::unicycle::Unicycle;
 /// Outcome of one overtaking run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OvertakingReport {
+    /// How the run ended, in the vocabulary of every `summary.json`
+    /// ([`crate::core::simulate::Outcome`]).
+    pub outcome: crate::core::simulate::Outcome,
     /// Whether the learned constraint was in the QP.
     pub learned: bool,
     /// Every QP up to `t_f` feasible.
@@ -62,12 +65,13 @@ impl OvertakingReport {
     /// A one-line summary.
     pub fn summary(&self) -> String {
         format!(
-            "{}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {} | relaxed on conflict {}",
+            "{}: {}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {} | relaxed on conflict {}",
             if self.learned {
                 "with learned row"
             } else {
                 "plain CBF-QP"
             },
+            self.outcome.name(),
             match self.infeasible_at {
                 Some(t) => format!("QP infeasible at t = {t:.1} s"),
                 None => format!("all {} QPs feasible", self.steps),
@@ -137,6 +141,7 @@ fn report_of(
     let states = traj.steps.iter().map(|s| s.state);
     let feasible = traj.infeasible_at.is_none();
     OvertakingReport {
+        outcome: traj.outcome(),
         learned,
         all_feasible: feasible,
         infeasible_at: traj.infeasible_at,

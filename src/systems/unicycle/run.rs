@@ -69,7 +69,7 @@ impl RobotRun {
     pub fn summary(&self) -> String {
         let t = &self.trajectory;
         let feas = match t.infeasible_at {
-            None => "feasible to the end".to_owned(),
+            None => format!("feasible to the end{}", t.relaxed_note()),
             Some(at) => {
                 let blocking: Vec<String> = t.blocking.iter().map(|r| r.to_string()).collect();
                 format!(

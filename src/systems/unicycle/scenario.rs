@@ -292,6 +292,13 @@ impl Scenario {
             }
         }
         for (i, o) in self.obstacles.iter().enumerate() {
+            if self.obstacles[..i].iter().any(|p| p.label == o.label) {
+                return Err(self.invalid(
+                    &format!("obstacles[{i}].label"),
+                    format!("{:?}", o.label),
+                    "a unique obstacle label (messages and figures name obstacles by it)",
+                ));
+            }
             if self.type_index(&o.type_name).is_none() {
                 return Err(self.invalid(
                     &format!("obstacles[{i}].type"),
