@@ -806,6 +806,9 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
                     }
                     constraints.push(c);
                 }
+                if constraints.is_empty() {
+                    bail!("--constraint {group:?}: no model file in it");
+                }
                 let controller = mc::ControllerSpec::learned(
                     scenario,
                     &format!("learned {} ({})", keys.join("+"), stems.join("+")),
