@@ -225,15 +225,13 @@ impl<T: Serialize + DeserializeOwned> ModelFile<T> {
         for (i, s) in self.surfaces.iter().enumerate() {
             let q = s.quadratic.q_mat();
             let scale = q.iter().flatten().fold(1.0_f64, |m, v| m.max(v.abs()));
-            for a in 0..q.len() {
-                for b in a + 1..q.len().min(q[a].len()) {
-                    if (q[a][b] - q[b][a]).abs() > 1e-9 * scale {
+            for (a, row) in q.iter().enumerate() {
+                for (b, &v) in row.iter().enumerate().skip(a + 1) {
+                    let w = q.get(b).and_then(|r| r.get(a)).copied().unwrap_or(v);
+                    if (v - w).abs() > 1e-9 * scale {
                         return Err(bad(
                             &format!("surfaces[{i}].quadratic.Q"),
-                            format!(
-                                "not symmetric: Q[{a}][{b}] = {} but Q[{b}][{a}] = {}",
-                                q[a][b], q[b][a]
-                            ),
+                            format!("not symmetric: Q[{a}][{b}] = {v} but Q[{b}][{a}] = {w}"),
                         ));
                     }
                 }

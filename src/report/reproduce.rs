@@ -756,8 +756,8 @@ pub fn reproduce(
             ..spec.clone()
         },
     )?;
-    folder.write(&"fig4_plain.csv", trajectory_csv(&plain).as_bytes())?;
-    folder.write(&"fig4_relaxed.csv", trajectory_csv(&relaxed).as_bytes())?;
+    folder.write("fig4_plain.csv", trajectory_csv(&plain).as_bytes())?;
+    folder.write("fig4_relaxed.csv", trajectory_csv(&relaxed).as_bytes())?;
     let end = plain
         .steps
         .last()
@@ -1243,7 +1243,7 @@ fn run_acc(
         &settings,
         &trained,
     );
-    folder.write(&"model_acc.json", model.to_json()?.as_bytes())?;
+    folder.write("model_acc.json", model.to_json()?.as_bytes())?;
     let learned = Learned {
         features: problem.features,
         surfaces: trained.final_surfaces(),
@@ -2132,7 +2132,7 @@ fn write_files(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<
         out.write(&file, csv_table(&TABLE_HEADER, &rows).as_bytes())?;
     }
     out.write(
-        &"closed_loop.csv",
+        "closed_loop.csv",
         csv_table(&OUTCOME_HEADER, &outcome_rows(&r.outcomes)).as_bytes(),
     )?;
     let claims: Vec<Vec<String>> = r
@@ -2150,7 +2150,7 @@ fn write_files(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<
         })
         .collect();
     out.write(
-        &"summary.csv",
+        "summary.csv",
         csv_table(
             &["source", "claim", "paper", "ours", "verdict", "large gap"],
             &claims,
@@ -2165,10 +2165,10 @@ fn write_files(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<
 
 /// Writes `results.json`, `report.md` and `report.html` (after the stage times are known).
 fn write_report(out: &RunFolder, r: &Reproduction, figures: &[Figure]) -> Result<(), ReportError> {
-    out.write(&"results.json", serde_json::to_string_pretty(r)?.as_bytes())?;
+    out.write("results.json", serde_json::to_string_pretty(r)?.as_bytes())?;
     let doc = document(r);
-    out.write(&"report.md", markdown(&doc, figures).as_bytes())?;
-    out.write(&"report.html", html(&doc, figures).as_bytes())?;
+    out.write("report.md", markdown(&doc, figures).as_bytes())?;
+    out.write("report.html", html(&doc, figures).as_bytes())?;
     Ok(())
 }
 
