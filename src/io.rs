@@ -174,19 +174,32 @@ pub fn check_output(path: &Path) -> Result<(), IoError> {
     check_folder(&folder_of(&target))
 }
 
-/// Checks, before long work, that `dir` can take output files: it is created
-/// if absent (with its parents), must be a folder, and must be writable.
+/// Checks, before long work, that `dir` can take output files: an existing
+/// `dir` must be a writable folder; an absent one (created later, with its
+/// parents, by the writer) needs its nearest existing ancestor to be one.
+/// Creates nothing, so that a run that fails later leaves no folder behind.
 pub fn check_output_dir(dir: &Path) -> Result<(), IoError> {
-    if let Ok(m) = std::fs::metadata(dir)
-        && !m.is_dir()
-    {
-        return Err(IoError::Folder {
-            path: dir.to_owned(),
-            message: "exists and is not a folder".into(),
-        });
+    let mut here = dir.to_owned();
+    loop {
+        match std::fs::metadata(&here) {
+            Ok(m) if !m.is_dir() => {
+                let message = if here == dir {
+                    "exists and is not a folder".to_owned()
+                } else {
+                    format!("{} exists and is not a folder", here.display())
+                };
+                return Err(IoError::Folder {
+                    path: dir.to_owned(),
+                    message,
+                });
+            }
+            Ok(_) => return check_folder(&here),
+            Err(_) => match here.parent() {
+                Some(p) if !p.as_os_str().is_empty() => here = p.to_owned(),
+                _ => return check_folder(Path::new(".")),
+            },
+        }
     }
-    create_dir(dir)?;
-    check_folder(dir)
 }
 
 /// Writes `contents` to `path` atomically: a temporary file beside the real
@@ -390,6 +403,7 @@ impl RunFolder {
             message,
         };
         check_output_dir(dir)?;
+        create_dir(dir)?;
         let lock_path = dir.join(LOCK);
         let lock = std::fs::OpenOptions::new()
             .create(true)
