@@ -303,6 +303,16 @@ fn f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArr
             .try_readonly()
             .map_err(|e| value_err(format!("{what}: {e}")));
     }
+    // numpy would turn booleans into 0/1, drop imaginary parts and unpack
+    // objects: an array of another kind is refused, naming the argument.
+    if let Ok(dtype) = obj.getattr("dtype")
+        && let Ok(kind) = dtype.getattr("kind").and_then(|k| k.extract::<String>())
+        && matches!(kind.as_str(), "b" | "c" | "O" | "U" | "S" | "V" | "M" | "m")
+    {
+        return Err(value_err(format!(
+            "{what}: expected an array of real numbers, got dtype {dtype}"
+        )));
+    }
     let py = obj.py();
     let np = py.import("numpy")?;
     let kwargs = PyDict::new(py);

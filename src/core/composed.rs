@@ -62,8 +62,11 @@ pub struct ComposedPlant<Sys, B, V, F, const M: usize, G = (), R = ()> {
     pub reference: R,
     /// Gain `pH` of learned rows (default: 1).
     pub p_h: f64,
-    features: PhantomData<fn() -> (B, F, G)>,
+    features: Markers<B, F, G>,
 }
+
+/// The type parameters a [`ComposedPlant`] holds no value of.
+type Markers<B, F, G> = PhantomData<fn() -> (B, F, G)>;
 
 impl<Sys, B, V, F, const M: usize> ComposedPlant<Sys, B, V, F, M> {
     /// A plant with no CLF and no reference control yet.

@@ -100,8 +100,9 @@ pub fn acc_run(
             traj.min_clearance
         ),
         (None, Some((t, x))) => format!(
-            "{}: all QPs feasible to t = {t:.1} s; min b = z - T v {:.3} m, min gap {min_gap:.3} m; final v = {:.3} m/s, z = {:.3} m",
+            "{}: all QPs feasible to t = {t:.1} s{}; min b = z - T v {:.3} m, min gap {min_gap:.3} m; final v = {:.3} m/s, z = {:.3} m",
             traj.outcome().name(),
+            traj.relaxed_note(),
             traj.min_clearance,
             x[0],
             x[1]
@@ -216,6 +217,9 @@ impl SystemScenario for AccScenario {
         opts: &SimOptions,
         out: Option<&Path>,
     ) -> Result<SimulateReport, AppError> {
+        if let Some(out) = out {
+            feasible::io::check_output_dir(out)?;
+        }
         let model = model.map(|m| self.acc_model(m)).transpose()?;
         no_run_options(self, opts)?;
         let (traj, run) = self.record(model)?;

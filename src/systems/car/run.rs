@@ -21,6 +21,9 @@ use crate::systems::unicycle::Unicycle;
 /// Outcome of one overtaking run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct OvertakingReport {
+    /// How the run ended, in the vocabulary of every `summary.json`
+    /// ([`crate::core::simulate::Outcome`]).
+    pub outcome: crate::core::simulate::Outcome,
     /// Whether the learned constraint was in the QP.
     pub learned: bool,
     /// Every QP up to `t_f` feasible.
@@ -62,12 +65,13 @@ impl OvertakingReport {
     /// A one-line summary.
     pub fn summary(&self) -> String {
         format!(
-            "{}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {} | relaxed on conflict {}",
+            "{}: {}: {} | min clearance {:.3} m | min edge margin {:.3} m | passed {} | final v {:.3} m/s, y {:.3} m | min v {:.2} | relaxed steps {} | relaxed on conflict {}",
             if self.learned {
                 "with learned row"
             } else {
                 "plain CBF-QP"
             },
+            self.outcome.name(),
             match self.infeasible_at {
                 Some(t) => format!("QP infeasible at t = {t:.1} s"),
                 None => format!("all {} QPs feasible", self.steps),
@@ -137,6 +141,7 @@ fn report_of(
     let states = traj.steps.iter().map(|s| s.state);
     let feasible = traj.infeasible_at.is_none();
     OvertakingReport {
+        outcome: traj.outcome(),
         learned,
         all_feasible: feasible,
         infeasible_at: traj.infeasible_at,
@@ -168,7 +173,11 @@ pub fn overtaking_csv(scenario: &DrivingScenario, traj: &Trajectory<4, 2>) -> St
     })
 }
 
-/// Runs the scenario and writes `trajectory.csv`, `snapshots.svg` and `controls.svg` to `out_dir`.
+/// The files [`run_overtaking`] writes into its folder.
+pub const OVERTAKING_FILES: [&str; 3] = ["trajectory.csv", "snapshots.svg", "controls.svg"];
+
+/// Runs the scenario and writes [`OVERTAKING_FILES`] (`trajectory.csv`,
+/// `snapshots.svg`, `controls.svg`) to `out_dir`.
 pub fn run_overtaking(
     scenario: &DrivingScenario,
     surfaces: Option<&[crate::core::learned::Hypersurface]>,
@@ -176,8 +185,9 @@ pub fn run_overtaking(
 ) -> Result<OvertakingReport, CarRunError> {
     let (traj, report) = simulate_overtaking(scenario, surfaces)?;
     create_dir(out_dir)?;
+    let [csv_file, snapshots_file, controls_file] = OVERTAKING_FILES;
     write_atomic(
-        &out_dir.join("trajectory.csv"),
+        &out_dir.join(csv_file),
         overtaking_csv(scenario, &traj).as_bytes(),
     )?;
     let title = match surfaces {
@@ -189,9 +199,9 @@ pub fn run_overtaking(
         None => format!("{} (plain CBF-QP)", scenario.name),
     };
     let svg = snapshots_svg(scenario, &traj, &title)?;
-    write_atomic(&out_dir.join("snapshots.svg"), svg.as_bytes())?;
+    write_atomic(&out_dir.join(snapshots_file), svg.as_bytes())?;
     let svg = controls_svg(scenario, &traj, &title)?;
-    write_atomic(&out_dir.join("controls.svg"), svg.as_bytes())?;
+    write_atomic(&out_dir.join(controls_file), svg.as_bytes())?;
     Ok(report)
 }
 

@@ -167,6 +167,9 @@ impl SystemScenario for DrivingScenario {
         opts: &SimOptions,
         out: Option<&Path>,
     ) -> Result<SimulateReport, AppError> {
+        if let Some(out) = out {
+            crate::io::check_output_dir(out)?;
+        }
         let run = self.simulate(model, opts)?;
         if let Some(out) = out {
             let surfaces = model.map(Model::hypersurfaces);

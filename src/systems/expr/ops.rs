@@ -245,10 +245,10 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                     .collect::<Vec<_>>()
                     .join(", ")
             )),
-            None => parts.push("feasible to the end".into()),
+            None => parts.push(format!("feasible to the end{}", traj.relaxed_note())),
         }
         let relaxed = traj.relaxed_steps();
-        if relaxed > 0 {
+        if relaxed > 0 && traj.infeasible_at.is_some() {
             parts.push(format!("learned row relaxed on {relaxed} steps"));
         }
         parts.push(format!("min clearance {:.4}", traj.min_clearance));
