@@ -390,9 +390,8 @@ impl MonteCarloOptions {
     /// Checks the numbers, naming the command-line flag.
     pub fn validate(&self) -> Result<(), AppError> {
         let bad = |m: String| Err(AppError::Input(m));
-        if self.episodes == 0 {
-            return bad("--episodes must be at least 1".into());
-        }
+        crate::systems::unicycle::montecarlo::check_episodes(self.episodes)
+            .map_err(|e| AppError::Input(e.to_string()))?;
         if !(self.braking_gain.is_finite() && self.braking_gain > 0.0) {
             return bad("--braking-gain must be a positive number".into());
         }
@@ -407,6 +406,17 @@ impl MonteCarloOptions {
         }
         if self.grid_samples == 0 {
             return bad("--grid-samples must be at least 1".into());
+        }
+        if let Some(group) = self
+            .constraints
+            .iter()
+            .find(|g| g.split(',').all(str::is_empty))
+        {
+            return bad(format!("--constraint {group:?}: no model file in it"));
+        }
+        // Before the controllers are trained and the episodes run.
+        if let Some(dir) = &self.out {
+            crate::io::check_output_dir(dir)?;
         }
         Ok(())
     }
@@ -676,9 +686,13 @@ where
             names.join(", ")
         )));
     }
-    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+    let max = crate::systems::MAX_MAGNITUDE;
+    if let Some(i) = values
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= max))
+    {
         return Err(AppError::Input(format!(
-            "state {} column `{}` is {}: expected a finite number",
+            "state {} column `{}` is {:?}: expected a finite number of magnitude at most {max:e}",
             i / k,
             names[i % k],
             values[i]
@@ -690,10 +704,27 @@ where
         .collect();
     // A user's own states: labelled every time (the label cache serves the
     // repeated draws of training, and would make a timing loop measure it).
-    Ok(label_all_uncached(problem, &samples, surfaces, horizon)?
-        .into_iter()
-        .map(|l| l.as_i8())
-        .collect())
+    match label_all_uncached(problem, &samples, surfaces, horizon) {
+        Ok(labels) => Ok(labels.into_iter().map(|l| l.as_i8()).collect()),
+        Err(e) => {
+            // Name the first state that fails (labelled alone, on the error path only).
+            let bad = (0..samples.len()).find(|&i| {
+                label_all_uncached(problem, &samples[i..=i], surfaces, horizon).is_err()
+            });
+            Err(match bad {
+                Some(i) => AppError::Input(format!(
+                    "state {i} ({}): {e}",
+                    names
+                        .iter()
+                        .zip(&values[i * k..(i + 1) * k])
+                        .map(|(n, v)| format!("{n} = {v}"))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                )),
+                None => e.into(),
+            })
+        }
+    }
 }
 
 /// Features `z` (n × D) of the samples in `values` (n × k).

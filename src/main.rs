@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use feasible::api::{Event, Model, MonteCarloOptions, SimOptions, SystemScenario};
-use feasible::io::parse_numeric_csv;
+use feasible::io::{BROKEN_PIPE_EXIT, IoError, check_output, check_output_dir, parse_numeric_csv};
 use feasible::learn::{format_evaluation, format_table};
 use feasible::report::progress::{EventLog, Reporter};
 use feasible::report::summary::summary_text;
@@ -202,6 +202,21 @@ struct LabelArgs {
     constraint: Option<String>,
 }
 
+/// `println!` to the checked standard output ([`feasible::io::print`]): a
+/// closed pipe or a full disk is an error, never a panic.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        feasible::io::print(&format!("{}\n", format_args!($($arg)*)))
+    };
+}
+
+/// `print!` to the checked standard output (see [`outln`]).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        feasible::io::print(&format!($($arg)*))
+    };
+}
+
 fn parse_features(s: &str) -> Result<String, String> {
     feasible::api::feature_key(s).map(str::to_owned)
 }
@@ -244,6 +259,7 @@ fn load_scenario(name: &str) -> Result<Box<dyn SystemScenario>> {
 }
 
 fn run_simulate(args: SimulateArgs) -> Result<()> {
+    check_output_dir(&args.out)?;
     let scenario = load_scenario(&args.scenario)?;
     let model = load_model(&*scenario, &args.constraint)?;
     let opts = SimOptions {
@@ -258,8 +274,9 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
+    // The library writes every file before it returns the lines.
     for line in &report.lines {
-        println!("{line}");
+        outln!("{line}")?;
     }
     Ok(())
 }
@@ -292,11 +309,15 @@ fn run_label(args: LabelArgs) -> Result<()> {
     for l in labels {
         out.push_str(&format!("{l}\n"));
     }
-    print!("{out}");
+    out!("{out}")?;
     Ok(())
 }
 
 fn run_train(args: TrainArgs) -> Result<()> {
+    check_output(&args.out)?;
+    if let Some(dir) = &args.figures {
+        check_output_dir(dir)?;
+    }
     let pool = thread_pool(args.threads)?;
     let scenario = load_scenario(&args.scenario)?;
     if args.figures.is_some() && !scenario.has_training_figures() {
@@ -313,19 +334,20 @@ fn run_train(args: TrainArgs) -> Result<()> {
     })?;
     reporter.finish();
     let model = &trained.model;
-    print!("{}", format_table(model.table(), model.evaluation()));
-    println!(
-        "features: {}; surfaces in the QP: {} (combine = {:?}); {:.1} s",
-        trained.features,
-        model.hypersurfaces().len(),
-        model.settings().combine,
-        reporter.elapsed()
-    );
+    let seconds = reporter.elapsed();
+    // Files first, then the table: a closed standard output loses no work.
     model.save(&args.out)?;
     if let Some(dir) = &args.figures {
         scenario.write_training_figures(&trained, dir)?;
     }
-    println!("model written to {}", args.out.display());
+    out!("{}", format_table(model.table(), model.evaluation()))?;
+    outln!(
+        "features: {}; surfaces in the QP: {} (combine = {:?}); {seconds:.1} s",
+        trained.features,
+        model.hypersurfaces().len(),
+        model.settings().combine,
+    )?;
+    outln!("model written to {}", args.out.display())?;
     Ok(())
 }
 
@@ -336,7 +358,7 @@ fn run_evaluate(args: EvaluateArgs) -> Result<()> {
     let scenario = load_scenario(&args.scenario)?;
     let model = scenario.load_model(&args.constraint)?;
     let e = scenario.evaluate(&model, args.samples, args.seed)?;
-    println!("{}", format_evaluation(&e));
+    outln!("{}", format_evaluation(&e))?;
     Ok(())
 }
 
@@ -347,9 +369,9 @@ fn run_bench(args: BenchArgs) -> Result<()> {
     })?;
     reporter.finish();
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?)?;
     } else {
-        print!("{}", report.to_text());
+        out!("{}", report.to_text())?;
     }
     Ok(())
 }
@@ -367,7 +389,7 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
     let reporter = Reporter::new("reproduce", false);
     let r = feasible::report::reproduce::reproduce(&opts, &|phase| reporter.tick(phase, 0, 0))?;
     reporter.finish();
-    print!("{}", summary_text(&r, &args.out));
+    out!("{}", summary_text(&r, &args.out))?;
     Ok(())
 }
 
@@ -390,12 +412,12 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
     let events = |e: Event<'_>| log.handle(e);
     let report = pool.install(|| scenario.montecarlo(&opts, &events))?;
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({ "controllers": report.controllers })
-        );
+        )?;
     } else {
-        print!("{}", report.text);
+        out!("{}", report.text)?;
     }
     Ok(())
 }
@@ -424,6 +446,15 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader of standard output went away: the files are written, end quietly.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<IoError>()
+                    .is_some_and(IoError::is_broken_pipe)
+            }) =>
+        {
+            ExitCode::from(BROKEN_PIPE_EXIT)
+        }
         Err(e) => {
             // Library errors already print their cause; show each link of the chain once.
             let mut message = String::new();

@@ -863,14 +863,14 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                     ));
                 }
             }
-            if let Some(u) = ReferenceControlOf::<N, M>::of(&self.plant, x) {
-                if let Some(j) = u.iter().position(|v| !v.is_finite()) {
-                    return Err(ck.invalid(
-                        &format!("reference[{j}]"),
-                        format!("{} at state {}", u[j], at(x)),
-                        "a finite value at every sampled state",
-                    ));
-                }
+            if let Some(u) = ReferenceControlOf::<N, M>::of(&self.plant, x)
+                && let Some(j) = u.iter().position(|v| !v.is_finite())
+            {
+                return Err(ck.invalid(
+                    &format!("reference[{j}]"),
+                    format!("{} at state {}", u[j], at(x)),
+                    "a finite value at every sampled state",
+                ));
             }
             if let Some(d) = &self.goal.0 {
                 let v = d.eval(x, 0.0);

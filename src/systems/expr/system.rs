@@ -160,6 +160,9 @@ impl SystemScenario for ExprScenario {
         opts: &SimOptions,
         out: Option<&Path>,
     ) -> Result<SimulateReport, AppError> {
+        if let Some(out) = out {
+            crate::io::check_output_dir(out)?;
+        }
         let run = self.simulate(model, opts)?;
         if let Some(out) = out {
             crate::io::create_dir(out)?;

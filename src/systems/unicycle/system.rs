@@ -81,9 +81,19 @@ impl Scenario {
         Ok((setting, surfaces))
     }
 
-    /// The scenario with the run options' detour clearance, checked.
+    /// The scenario with the run options' destination ([`Scenario::with_destination`]:
+    /// the one check of the file, `--destination` and Python's `destination=`)
+    /// and detour clearance, checked.
     fn with_options(&self, opts: &SimOptions) -> Result<Scenario, AppError> {
-        let mut s = self.clone();
+        if opts.all_cases && opts.destination.is_some() {
+            return Err(AppError::Input(
+                "--destination and --all-destinations exclude each other".into(),
+            ));
+        }
+        let mut s = match opts.destination {
+            Some(d) => self.with_destination(d)?,
+            None => self.clone(),
+        };
         if let Some(w) = opts.detour_clearance {
             s.closed_loop.detour_clearance = (w != 0.0).then_some(w);
             s.validate()?;
@@ -100,17 +110,13 @@ impl Scenario {
     }
 
     /// Every case of `simulate` (`opts.all_cases`: the scenario's test
-    /// cases; else its start to the destination of `opts` or its own).
+    /// cases; else its start to its destination, which [`Self::with_options`]
+    /// set from `opts`).
     fn runs(
         &self,
         constraints: &[TypeConstraint],
         opts: &SimOptions,
     ) -> Result<Vec<(String, RobotRun)>, AppError> {
-        if opts.all_cases && opts.destination.is_some() {
-            return Err(AppError::Input(
-                "--destination and --all-destinations exclude each other".into(),
-            ));
-        }
         let cases: Vec<(String, [f64; 4], [f64; 2])> = if opts.all_cases {
             if self.cases.is_empty() {
                 return Err(AppError::Input(format!(
@@ -123,7 +129,7 @@ impl Scenario {
                 .map(|c| (c.name.clone(), self.case_start(c), c.destination))
                 .collect()
         } else {
-            let d = opts.destination.unwrap_or(self.destination);
+            let d = self.destination;
             vec![(format!("({}, {})", d[0], d[1]), self.start, d)]
         };
         cases
@@ -343,6 +349,9 @@ impl SystemScenario for Scenario {
         opts: &SimOptions,
         out: Option<&Path>,
     ) -> Result<SimulateReport, AppError> {
+        if let Some(out) = out {
+            crate::io::check_output_dir(out)?;
+        }
         let s = self.with_options(opts)?;
         let constraints = s.constraints(model)?;
         let warnings = if constraints.is_empty() {
@@ -487,6 +496,11 @@ fn file_controllers(
                 )));
             }
             constraints.push(c);
+        }
+        if constraints.is_empty() {
+            return Err(AppError::Input(format!(
+                "--constraint {group:?}: no model file in it"
+            )));
         }
         let controller = mc::ControllerSpec::learned(
             scenario,
