@@ -240,6 +240,28 @@ pub fn create_dir(path: &Path) -> Result<(), IoError> {
 /// At most this many data rows in one CSV input (memory follows them).
 pub const MAX_CSV_ROWS: usize = 10_000_000;
 
+/// A point `X,Y` of a command-line flag: two finite numbers separated by a comma.
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    if parts.len() != 2 {
+        return Err(format!(
+            "expected X,Y (two numbers separated by a comma), got `{s}`"
+        ));
+    }
+    let mut p = [0.0; 2];
+    for (i, part) in parts.iter().enumerate() {
+        let v: f64 = part
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{part}` is not a number"))?;
+        if !v.is_finite() {
+            return Err(format!("`{part}` is not finite"));
+        }
+        p[i] = v;
+    }
+    Ok(p)
+}
+
 /// Parses CSV text with exactly the columns `header` (in order) of finite
 /// numbers, at most [`MAX_CSV_ROWS`] rows.
 pub fn parse_numeric_csv(

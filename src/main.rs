@@ -163,7 +163,7 @@ struct SimulateArgs {
     /// Scenario: robot-regular, robot-irregular, overtaking, acc, or a TOML file.
     scenario: String,
     /// Destination `X,Y` (robot; default: the scenario's).
-    #[arg(long, value_parser = parse_point)]
+    #[arg(long, value_parser = feasible::io::parse_point)]
     destination: Option<[f64; 2]>,
     /// Sensor seed (robot).
     #[arg(long, default_value_t = 0)]
@@ -221,32 +221,11 @@ fn parse_features(s: &str) -> Result<String, String> {
     feasible::api::feature_key(s).map(str::to_owned)
 }
 
-fn parse_point(s: &str) -> Result<[f64; 2], String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    if parts.len() != 2 {
-        return Err(format!(
-            "expected X,Y (two numbers separated by a comma), got `{s}`"
-        ));
-    }
-    let mut p = [0.0; 2];
-    for (i, part) in parts.iter().enumerate() {
-        let v: f64 = part
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{part}` is not a number"))?;
-        if !v.is_finite() {
-            return Err(format!("`{part}` is not finite"));
-        }
-        p[i] = v;
-    }
-    Ok(p)
-}
-
 fn load_model(scenario: &dyn SystemScenario, path: &Option<String>) -> Result<Option<Model>> {
-    Ok(match path {
-        Some(p) => Some(scenario.load_model(p)?),
-        None => None,
-    })
+    Ok(path
+        .as_deref()
+        .map(|p| scenario.load_model(p))
+        .transpose()?)
 }
 
 /// Loads a scenario and prints its warnings on stderr.

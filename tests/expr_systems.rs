@@ -176,13 +176,14 @@ fn bad_expressions_name_the_field() {
 fn expr_samples_are_the_states() {
     let di = scenario("scenarios/double_integrator.toml");
     assert_eq!(di.ops.sample_names(), ["px", "py", "vx", "vy"]);
-    // Inside the disk: not admissible (0); far away at rest: feasible (1);
+    // Inside the disk: not admissible (0); at rest beyond the disk, where the
+    // reference leads away from it: feasible (1);
     // 1.5 m in front of the disk at 2.5 m/s toward it (admissible: psi_1 =
     // b' + 3 b = 7.25 >= 0), where braking takes 3.1 m: infeasible (-1).
     let labels = di
         .ops
         .label(
-            &[5.0, 0.5, 0.0, 0.0, 0.5, 3.5, 0.0, 0.0, 1.5, 0.0, 2.5, 0.0],
+            &[5.0, 0.5, 0.0, 0.0, 9.5, 3.5, 0.0, 0.0, 1.5, 0.0, 2.5, 0.0],
             None,
             &[],
         )

@@ -243,14 +243,7 @@ pub fn run(
     let label_rate =
         |setting: &RobotLearning, n: usize, threads: usize| -> Result<f64, LearnError> {
             let states = sample_many(setting, n, Region::Band, 5);
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .map_err(|e| LearnError::Settings {
-                    field: "threads".into(),
-                    value: e.to_string(),
-                    expected: "a thread pool".into(),
-                })?;
+            let pool = thread_pool(threads)?;
             // Best of five runs: the first also pays for page faults and a
             // cold cache, and a shared machine slows single runs by a third.
             let mut best = f64::INFINITY;
@@ -425,6 +418,49 @@ pub struct ExprBench {
     /// One HOCBF row of relative degree 2 (double integrator, disk), ns:
     /// hand-written Rust types, expressions.
     pub row_ns: [Timing; 2],
+    /// Largest difference between the two rows over the timed states,
+    /// relative to `1 + |c|`.
+    pub row_max_difference: f64,
+}
+
+/// A rayon pool of `threads` threads.
+fn thread_pool(threads: usize) -> Result<rayon::ThreadPool, LearnError> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| LearnError::Settings {
+            field: "threads".into(),
+            value: e.to_string(),
+            expected: "a thread pool".into(),
+        })
+}
+
+/// A shipped expression scenario compiled with `N` states and `M` controls, and its learning problem.
+fn expr_problem<const N: usize, const M: usize>(
+    toml: &str,
+    name: &str,
+) -> Result<
+    (
+        crate::systems::expr::Compiled<N, M>,
+        crate::systems::expr::model::ExprLearning<N, M>,
+    ),
+    LearnError,
+> {
+    let err = |value: String| LearnError::Settings {
+        field: name.into(),
+        value,
+        expected: "a shipped expression scenario with a [training] table".into(),
+    };
+    let spec: crate::systems::expr::SystemSpec =
+        crate::systems::parse_toml(toml, name).map_err(|e| err(e.to_string()))?;
+    let compiled =
+        crate::systems::expr::compile_typed::<N, M>(&spec, name).map_err(|e| err(e.to_string()))?;
+    let problem = compiled
+        .training
+        .as_ref()
+        .map(|t| t.problem.clone())
+        .ok_or_else(|| err("no [training]".into()))?;
+    Ok((compiled, problem))
 }
 
 /// A planar double integrator written in Rust, the oracle of the expression one.
@@ -457,7 +493,6 @@ impl crate::core::barrier::BarrierFunction<4> for Disk {
 pub fn expressions(quick: bool) -> Result<ExprBench, LearnError> {
     use crate::core::barrier::Hocbf;
     use crate::systems::acc::AccScenario;
-    use crate::systems::expr::{SystemSpec, compile_typed};
     let scenario_err = |e: ScenarioError| LearnError::Settings {
         field: "scenario".into(),
         value: e.to_string(),
@@ -471,29 +506,11 @@ pub fn expressions(quick: bool) -> Result<ExprBench, LearnError> {
             value: e.to_string(),
             expected: "its HOCBF".into(),
         })?;
-    let spec: SystemSpec =
-        crate::systems::parse_toml(include_str!("../../scenarios/acc_expr.toml"), "acc_expr")
-            .map_err(scenario_err)?;
-    let expr = compile_typed::<2, 1>(&spec, "acc_expr").map_err(scenario_err)?;
-    let expr = expr
-        .training
-        .as_ref()
-        .map(|t| t.problem.clone())
-        .ok_or_else(|| LearnError::Settings {
-            field: "acc_expr".into(),
-            value: "no [training]".into(),
-            expected: "a training table".into(),
-        })?;
+    let (_, expr) =
+        expr_problem::<2, 1>(include_str!("../../scenarios/acc_expr.toml"), "acc_expr")?;
     let n = if quick { 2_000 } else { 20_000 };
     let states = sample_many(&builtin, n, Region::Band, 5);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .map_err(|e| LearnError::Settings {
-            field: "threads".into(),
-            value: e.to_string(),
-            expected: "a thread pool".into(),
-        })?;
+    let pool = thread_pool(1)?;
     let mut best = [f64::INFINITY; 2];
     // Alternate the two, best of five each, so that load hits both alike.
     for _ in 0..5 {
@@ -506,32 +523,35 @@ pub fn expressions(quick: bool) -> Result<ExprBench, LearnError> {
     }
     let acc_labels_per_s = best.map(|s| n as f64 / s);
 
-    let di: SystemSpec = crate::systems::parse_toml(
+    let (di, di_problem) = expr_problem::<4, 2>(
         include_str!("../../scenarios/double_integrator.toml"),
         "double_integrator",
-    )
-    .map_err(scenario_err)?;
-    let di = compile_typed::<4, 2>(&di, "double_integrator").map_err(scenario_err)?;
+    )?;
     let hocbf_err = |e: crate::core::barrier::HocbfError| LearnError::Settings {
         field: "hocbf".into(),
         value: e.to_string(),
         expected: "a row".into(),
     };
-    let hand = Hocbf::new(Disk, &[1.0, 1.0]).map_err(hocbf_err)?;
     let from_expr = &di.obstacles[0];
-    let xs: Vec<[f64; 4]> = sample_many(
-        &di.training
-            .as_ref()
-            .map(|t| t.problem.clone())
-            .ok_or_else(|| LearnError::Settings {
-                field: "double_integrator".into(),
-                value: "no [training]".into(),
-                expected: "a training table".into(),
-            })?,
-        1000,
-        Region::Band,
-        9,
-    );
+    let hand = Hocbf::new(Disk, from_expr.gains()).map_err(hocbf_err)?;
+    let xs: Vec<[f64; 4]> = sample_many(&di_problem, 1000, Region::Band, 9);
+    // The two rows agree (the oracle), up to rounding.
+    let mut row_max_difference = 0.0f64;
+    for x in &xs {
+        let a = hand
+            .row::<_, 4, 2>(&DoubleIntegrator, x, 0.0)
+            .map_err(hocbf_err)?
+            .row;
+        let b = from_expr
+            .row::<_, 4, 2>(&di.plant.system, x, 0.0)
+            .map_err(hocbf_err)?
+            .row;
+        let d = (a.c - b.c)
+            .abs()
+            .max((a.a[0] - b.a[0]).abs())
+            .max((a.a[1] - b.a[1]).abs());
+        row_max_difference = row_max_difference.max(d / (1.0 + a.c.abs()));
+    }
     let batches = if quick { 11 } else { 101 };
     let (mut hand_ns, mut expr_ns) = (Vec::new(), Vec::new());
     for _ in 0..batches {
@@ -556,6 +576,7 @@ pub fn expressions(quick: bool) -> Result<ExprBench, LearnError> {
     Ok(ExprBench {
         acc_labels_per_s,
         row_ns: [timing(hand_ns), timing(expr_ns)],
+        row_max_difference,
     })
 }
 
@@ -566,12 +587,13 @@ impl ExprBench {
         let [h, x] = self.row_ns;
         format!(
             "labels/s horizon 80, 1 thread: acc {b:.0}, acc_expr {e:.0} (expressions at {:.2}x the built-in)\n\
-             HOCBF row of relative degree 2 (double integrator, disk): hand-written {:.0} ns, expressions {:.0} ns median (p10 {:.0}, p90 {:.0})\n",
+             HOCBF row of relative degree 2 (double integrator, disk): hand-written {:.0} ns, expressions {:.0} ns median (p10 {:.0}, p90 {:.0}); rows differ by at most {:.1e}\n",
             e / b,
             h.median_ns,
             x.median_ns,
             x.p10_ns,
-            x.p90_ns
+            x.p90_ns,
+            self.row_max_difference
         )
     }
 }

@@ -56,8 +56,6 @@ pub use spec::SystemSpec;
 pub const SUPPORTED_STATES: &[usize] = &[1, 2, 3, 4, 5, 6, 7, 8, 10, 12];
 /// Control counts an expression-defined system may have.
 pub const SUPPORTED_CONTROLS: &[usize] = &[1, 2, 3, 4];
-/// Longest label horizon accepted (steps).
-pub const MAX_HORIZON: usize = 100_000;
 /// States drawn from the band (or about the start) to check values and degrees.
 pub const CHECK_STATES: usize = 64;
 
@@ -395,9 +393,22 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
             ));
         }
         let dyn_scope = of_states.scope(&[]);
+        // `t` is known to the scope of `f` and `g` only to say why it is refused.
+        let time_scope = of_states_and_time.scope(&[]);
+        let time_free = |text: &str, field: String| -> Result<Expr, ScenarioError> {
+            let e = compile(text, &time_scope, &field, ck)?;
+            if e.uses_time() {
+                return Err(ck.invalid(
+                    &field,
+                    format!("{text:?}"),
+                    "an expression of the states and parameters: time-varying dynamics (`t` in f or g) are not supported yet",
+                ));
+            }
+            Ok(e)
+        };
         let mut f = Vec::with_capacity(N);
         for (i, text) in spec.f.iter().enumerate() {
-            f.push(compile(text, &dyn_scope, &format!("f[{i}]"), ck)?);
+            f.push(time_free(text, format!("f[{i}]"))?);
         }
         let mut g = Vec::with_capacity(N * M);
         for (i, row) in spec.g.iter().enumerate() {
@@ -409,7 +420,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 ));
             }
             for (j, text) in row.iter().enumerate() {
-                g.push(compile(text, &dyn_scope, &format!("g[{i}][{j}]"), ck)?);
+                g.push(time_free(text, format!("g[{i}][{j}]"))?);
             }
         }
         let system = ExprDynamics::<N, M> {
@@ -516,7 +527,6 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
             .map_err(|e| ck.invalid("bounds", e, "finite bounds"))?;
 
         // The objective: CLFs and/or a reference control.
-        let time_scope = of_states_and_time.scope(&[]);
         let mut plant = ComposedPlant::new(system, spec.dt, qp);
         for (k, c) in spec.clf.iter().enumerate() {
             let v = compile(&c.v, &time_scope, &format!("clf[{k}].V"), ck)?;
@@ -753,13 +763,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 for (i, r) in generalization.iter().enumerate() {
                     ck.interval(&format!("training.generalization[{i}]"), *r)?;
                 }
-                if t.horizon == 0 || t.horizon > MAX_HORIZON {
-                    return Err(ck.invalid(
-                        "training.horizon",
-                        t.horizon,
-                        &format!("between 1 and {MAX_HORIZON} steps"),
-                    ));
-                }
+                ck.horizon("training.horizon", t.horizon)?;
                 let chosen: Vec<usize> = match &t.obstacles {
                     Some(list) => list.clone(),
                     None => (0..obstacles.len())
