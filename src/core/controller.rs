@@ -503,8 +503,16 @@ impl<const M: usize> CbfQp<M> {
     }
 
     /// After an infeasible solve: the rows with a positive Farkas multiplier,
-    /// which together admit no control (input bounds tagged `"bound"`).
+    /// which together admit no control (input bounds tagged `"bound"`), each
+    /// tag once (the rows of one obstacle, such as the two disks of a pair,
+    /// are adjacent and share its tag).
     pub fn blocking(&self) -> Vec<RowTag> {
+        let mut tags = self.blocking_rows();
+        tags.dedup();
+        tags
+    }
+
+    fn blocking_rows(&self) -> Vec<RowTag> {
         if self.solved != Some(QpStatus::Infeasible) {
             return Vec::new();
         }

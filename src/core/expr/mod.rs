@@ -307,6 +307,12 @@ impl Expr {
     /// If `x` is shorter than [`Expr::min_states`] (a programming error of the caller).
     #[inline]
     pub fn eval<S: Scalar>(&self, x: &[S], t: S) -> S {
+        // A constant or a bare state (most entries of `g`, many of `f`) needs no machine.
+        match self.ops.as_slice() {
+            [Op::Const(c)] => return S::from(*c),
+            [Op::State(i)] => return x[*i as usize],
+            _ => {}
+        }
         match self.depth {
             0..=4 => program::run::<S, 4>(&self.ops, x, t),
             5..=8 => program::run::<S, 8>(&self.ops, x, t),
