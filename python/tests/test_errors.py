@@ -212,3 +212,17 @@ def test_label_releases_the_gil(irregular):
         time.sleep(0.001)
     worker.join()
     assert ticks > 50, ticks
+
+
+@pytest.mark.parametrize(
+    "states, dtype",
+    [
+        (np.array([[True, False]]), "bool"),
+        (np.array([[1 + 2j, 3]]), "complex128"),
+        (np.array([[1, "x"]], dtype=object), "object"),
+    ],
+)
+def test_non_real_arrays_are_refused(states, dtype):
+    sc = feasible.Scenario.builtin("acc")
+    with pytest.raises(ValueError, match=f"states: expected an array of real numbers, got dtype {dtype}"):
+        sc.label(states, 1)
