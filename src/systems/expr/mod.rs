@@ -37,7 +37,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::core::barrier::{Hocbf, MAX_RELATIVE_DEGREE};
 use crate::core::clf::clf_row;
-use crate::core::composed::ComposedPlant;
+use crate::core::composed::{ComposedPlant, ReferenceControl};
 use crate::core::controller::{CbfQpSettings, InputBounds};
 use crate::core::expr::{Binding, Expr, Scope};
 use crate::core::learned::MAX_FEATURES;
@@ -225,26 +225,10 @@ fn identifier(name: &str) -> bool {
         && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
-/// The names of one scope, with what each stands for.
-struct Names<'a> {
-    entries: Vec<(&'a str, Binding<'a>)>,
-}
-
-impl<'a> Names<'a> {
-    fn scope(&self, extra: &[(&'a str, Binding<'a>)]) -> Scope<'a> {
-        let mut names: Vec<(&'a str, Binding<'a>)> =
-            extra.iter().map(|(n, b)| (*n, clone_binding(b))).collect();
-        names.extend(self.entries.iter().map(|(n, b)| (*n, clone_binding(b))));
-        Scope { names }
-    }
-}
-
-fn clone_binding<'a>(b: &Binding<'a>) -> Binding<'a> {
-    match b {
-        Binding::State(i) => Binding::State(*i),
-        Binding::Time => Binding::Time,
-        Binding::Value(v) => Binding::Value(*v),
-        Binding::Expr(e) => Binding::Expr(e),
+/// The scope of the bindings `parts`, in order.
+fn scope<'a>(parts: &[&[(&'a str, Binding<'a>)]]) -> Scope<'a> {
+    Scope {
+        names: parts.iter().flat_map(|p| p.iter().copied()).collect(),
     }
 }
 
@@ -350,33 +334,8 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
             .enumerate()
             .map(|(i, s)| (s.as_str(), Binding::State(i)))
             .collect();
-        let constants = Names {
-            entries: params.iter().map(|(n, b)| (*n, clone_binding(b))).collect(),
-        };
-        let const_scope = constants.scope(&[]);
-        let with_time = Names {
-            entries: params
-                .iter()
-                .map(|(n, b)| (*n, clone_binding(b)))
-                .chain([("t", Binding::Time)])
-                .collect(),
-        };
-        let of_states = Names {
-            entries: states
-                .iter()
-                .chain(params.iter())
-                .map(|(n, b)| (*n, clone_binding(b)))
-                .collect(),
-        };
-        let of_states_and_time = Names {
-            entries: states
-                .iter()
-                .chain(params.iter())
-                .map(|(n, b)| (*n, clone_binding(b)))
-                .chain([("t", Binding::Time)])
-                .collect(),
-        };
-
+        let time = [("t", Binding::Time)];
+        let const_scope = scope(&[&params]);
         // Dynamics: f of N, g of N x M, of the states and parameters.
         if spec.f.len() != N {
             return Err(ck.invalid(
@@ -392,9 +351,9 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 &format!("one row per state ({N}), each of one expression per control ({M})"),
             ));
         }
-        let dyn_scope = of_states.scope(&[]);
+        let dyn_scope = scope(&[&states, &params]);
         // `t` is known to the scope of `f` and `g` only to say why it is refused.
-        let time_scope = of_states_and_time.scope(&[]);
+        let time_scope = scope(&[&states, &params, &time]);
         let time_free = |text: &str, field: String| -> Result<Expr, ScenarioError> {
             let e = compile(text, &time_scope, &field, ck)?;
             if e.uses_time() {
@@ -653,7 +612,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         };
 
         // The scene: each obstacle's barrier with its type's parameters substituted.
-        let param_scope = with_time.scope(&[]);
+        let param_scope = scope(&[&params, &time]);
         let mut obstacles = Vec::with_capacity(spec.obstacles.len());
         let mut labels = Vec::with_capacity(spec.obstacles.len());
         for (k, o) in spec.obstacles.iter().enumerate() {
@@ -691,12 +650,12 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 .map(String::as_str)
                 .zip(values.iter().map(Binding::Expr))
                 .collect();
-            let scope = of_states_and_time.scope(&bound);
-            let bexpr = compile(&b.b, &scope, &format!("barriers.{}.b", o.kind), ck)?;
+            let at_obstacle = scope(&[&bound, &states, &params, &time]);
+            let bexpr = compile(&b.b, &at_obstacle, &format!("barriers.{}.b", o.kind), ck)?;
             let clearance = match &b.clearance {
                 Some(c) => Some(compile(
                     c,
-                    &scope,
+                    &at_obstacle,
                     &format!("barriers.{}.clearance", o.kind),
                     ck,
                 )?),
@@ -710,7 +669,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 for (i, text) in feature_texts.iter().enumerate() {
                     features.push(compile(
                         text,
-                        &scope,
+                        &at_obstacle,
                         &format!("training.features[{i}]"),
                         ck,
                     )?);
@@ -867,7 +826,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                     ));
                 }
             }
-            if let Some(u) = ReferenceControlOf::<N, M>::of(&self.plant, x)
+            if let Some(u) = ReferenceControl::<N, M>::reference(&self.plant.reference, x, 0.0)
                 && let Some(j) = u.iter().position(|v| !v.is_finite())
             {
                 return Err(ck.invalid(
@@ -999,14 +958,6 @@ where
         }
     }
     Ok(None)
-}
-
-/// The reference control of a plant at `x` (for the checks).
-struct ReferenceControlOf<const N: usize, const M: usize>;
-impl<const N: usize, const M: usize> ReferenceControlOf<N, M> {
-    fn of(plant: &ExprPlant<N, M>, x: &[f64; N]) -> Option<[f64; M]> {
-        crate::core::composed::ReferenceControl::<N, M>::reference(&plant.reference, x, 0.0)
-    }
 }
 
 /// The default features: each state scaled to `[-1, 1]` over the band,

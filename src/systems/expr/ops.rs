@@ -171,13 +171,10 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
 
     fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError> {
         let learned = match surfaces {
-            Some(s) => {
-                self.training_or_err()?;
-                Some(Learned {
-                    features: self.plant_features(),
-                    surfaces: s.to_vec(),
-                })
-            }
+            Some(s) => Some(Learned {
+                features: self.training_or_err()?.problem.features.clone(),
+                surfaces: s.to_vec(),
+            }),
             None => None,
         };
         let kind = self.training.as_ref().map(|t| t.kind);
@@ -218,21 +215,11 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
     }
 
     fn run_svg(&self, run: &RunRecord, learned: bool) -> Result<String, AppError> {
-        self.figure(run, learned)
+        super::figures::run_svg(self, run, learned).map_err(|e| AppError::Run(e.into()))
     }
 }
 
 impl<const N: usize, const M: usize> Compiled<N, M> {
-    fn figure(&self, run: &RunRecord, learned: bool) -> Result<String, AppError> {
-        super::figures::run_svg(self, run, learned).map_err(|e| AppError::Run(e.into()))
-    }
-
-    fn plant_features(&self) -> super::model::ExprFeatures {
-        super::model::ExprFeatures {
-            names: self.feature_names.clone().into(),
-        }
-    }
-
     /// The one-line summary of a run.
     fn summary_line(&self, traj: &crate::core::simulate::Trajectory<N, M>) -> String {
         let mut parts = Vec::new();
