@@ -332,10 +332,15 @@ impl<B> Hocbf<B> {
         B: BarrierFunction<N>,
     {
         let m = self.degree;
-        let zero_u = [0.0; M];
+        // `L^k b` along `f` alone (k >= 1) is the real part of the first
+        // control pass below (its controls are 0 + eps e_j): the same f64
+        // operations, so no pass of its own.
         let mut lie_drift = [0.0; MAX_RELATIVE_DEGREE + 1];
-        for (k, l) in lie_drift.iter_mut().enumerate().take(m + 1) {
-            *l = lie_k(k, sys, &self.barrier, x, t, &zero_u)?;
+        lie_drift[0] = self.barrier.eval(x, t);
+        if M == 0 {
+            for (k, l) in lie_drift.iter_mut().enumerate().take(m + 1).skip(1) {
+                *l = lie_k(k, sys, &self.barrier, x, t, &[0.0; M])?;
+            }
         }
         // Control coefficients at every order 1..=m: d/ds L_{f + s g_j}^k b at s = 0.
         let xs = x.map(|xi| Dual::new(xi, 0.0));
@@ -344,10 +349,13 @@ impl<B> Hocbf<B> {
         for (j, a_j) in a.iter_mut().enumerate() {
             let us: [Dual<f64>; M] =
                 std::array::from_fn(|l| Dual::new(0.0, if l == j { 1.0 } else { 0.0 }));
-            for (k, lie_k_drift) in lie_drift.iter().enumerate().take(m + 1).skip(1) {
+            for k in 1..=m {
                 let value = lie_k(k, sys, &self.barrier, &xs, ts, &us)?;
+                if j == 0 {
+                    lie_drift[k] = value.re;
+                }
                 if k < m {
-                    let tol = 1e-9 * (1.0 + lie_k_drift.abs());
+                    let tol = 1e-9 * (1.0 + lie_drift[k].abs());
                     if value.eps.abs() > tol {
                         return Err(HocbfError::RelativeDegreeTooHigh {
                             degree: m,

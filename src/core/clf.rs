@@ -72,14 +72,24 @@ where
 {
     let field = Field(v);
     let value = lie_k(0, sys, &field, x, t, &[0.0; M])?;
-    let lf = lie_k(1, sys, &field, x, t, &[0.0; M])?;
+    // `L_f V` is the real part of the first control pass (controls 0 + eps e_j),
+    // the same f64 operations, as in `Hocbf::row`.
+    let mut lf = if M == 0 {
+        lie_k(1, sys, &field, x, t, &[0.0; M])?
+    } else {
+        0.0
+    };
     let xs = x.map(|xi| Dual::new(xi, 0.0));
     let ts = Dual::new(t, 0.0);
     let mut a = [0.0; M];
     for (j, a_j) in a.iter_mut().enumerate() {
         let us: [Dual<f64>; M] =
             std::array::from_fn(|l| Dual::new(0.0, if l == j { 1.0 } else { 0.0 }));
-        *a_j = lie_k(1, sys, &field, &xs, ts, &us)?.eps;
+        let pass = lie_k(1, sys, &field, &xs, ts, &us)?;
+        if j == 0 {
+            lf = pass.re;
+        }
+        *a_j = pass.eps;
     }
     let c = lf + eps * value;
     if !(c.is_finite() && a.iter().all(|v| v.is_finite())) {

@@ -86,6 +86,18 @@ pub fn rk4_zoh<Sys, const N: usize, const M: usize>(
 where
     Sys: ControlAffine<N, M> + ?Sized,
 {
+    rk4_with(x, dt, substeps, |x| sys.vector_field(x, u))
+}
+
+/// [`rk4_zoh`] on any vector field `field(x)` (the control already held in it):
+/// a system that evaluates `f + g u` faster with state of its own (the
+/// compiled expressions of [`crate::systems::expr`]) steps through this.
+pub fn rk4_with<const N: usize>(
+    x: &[f64; N],
+    dt: f64,
+    substeps: usize,
+    mut field: impl FnMut(&[f64; N]) -> [f64; N],
+) -> [f64; N] {
     let substeps = substeps.max(1);
     let h = dt / substeps as f64;
     let mut x = *x;
@@ -93,10 +105,10 @@ where
         std::array::from_fn(|i| x[i] + s * k[i])
     };
     for _ in 0..substeps {
-        let k1 = sys.vector_field(&x, u);
-        let k2 = sys.vector_field(&along(&x, &k1, 0.5 * h), u);
-        let k3 = sys.vector_field(&along(&x, &k2, 0.5 * h), u);
-        let k4 = sys.vector_field(&along(&x, &k3, h), u);
+        let k1 = field(&x);
+        let k2 = field(&along(&x, &k1, 0.5 * h));
+        let k3 = field(&along(&x, &k2, 0.5 * h));
+        let k4 = field(&along(&x, &k3, h));
         for i in 0..N {
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }

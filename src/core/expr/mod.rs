@@ -314,10 +314,10 @@ impl Expr {
             _ => {}
         }
         match self.depth {
-            0..=4 => program::run::<S, 4>(&self.ops, x, t),
-            5..=8 => program::run::<S, 8>(&self.ops, x, t),
-            9..=16 => program::run::<S, 16>(&self.ops, x, t),
-            _ => program::run::<S, MAX_STACK>(&self.ops, x, t),
+            0..=4 => program::run::<S, 4>(&self.ops, x, t, &mut []),
+            5..=8 => program::run::<S, 8>(&self.ops, x, t, &mut []),
+            9..=16 => program::run::<S, 16>(&self.ops, x, t, &mut []),
+            _ => program::run::<S, MAX_STACK>(&self.ops, x, t, &mut []),
         }
     }
 
@@ -367,9 +367,100 @@ impl Expr {
 
     fn states(&self) -> impl Iterator<Item = usize> + '_ {
         self.ops.iter().filter_map(|op| match op {
-            Op::State(i) | Op::StateAddC(i, _) | Op::ArithState(_, i) => Some(*i as usize),
+            Op::State(i)
+            | Op::StateAddC(i, _)
+            | Op::StateMulC(i, _)
+            | Op::AddStateMulC(i, _)
+            | Op::ArithState(_, i) => Some(*i as usize),
             _ => None,
         })
+    }
+}
+
+/// Several expressions compiled into one program that writes `out[i]`: one
+/// pass of the machine for a whole vector instead of one per entry.
+///
+/// [`ExprVector::affine_field`] builds `f(x) + g(x) u` this way, the `f64` hot
+/// path of integration (each RK4 step evaluates it 16 times).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExprVector {
+    ops: Vec<Op>,
+    depth: usize,
+    len: usize,
+}
+
+impl ExprVector {
+    /// `f_i + Σ_j g_ij u_j` for `i < f.len()`, with `g` row-major (`m`
+    /// columns) and the controls read as states `N + j` (`N = f.len()`).
+    ///
+    /// It rounds as `f_i` followed by `+= g_ij * u_j` in the order of `j`
+    /// ([`crate::core::system::ControlAffine::vector_field`]): IEEE addition
+    /// and multiplication commute exactly, and an entry of `g` that is the
+    /// constant 0 is left out (it changes at most the sign of a zero).
+    /// `None` when the shapes disagree or the sum exceeds [`MAX_STACK`].
+    pub fn affine_field(f: &[Expr], g: &[Expr], m: usize) -> Option<ExprVector> {
+        let n = f.len();
+        if g.len() != n * m {
+            return None;
+        }
+        let mut ops = Vec::new();
+        let mut depth = 1;
+        for (i, fi) in f.iter().enumerate() {
+            let mut sum = program::to_node(&fi.ops, 0)?;
+            for (j, gij) in g[i * m..(i + 1) * m].iter().enumerate() {
+                if gij.constant() == Some(0.0) {
+                    continue;
+                }
+                let u = Node {
+                    kind: Kind::State(u32::try_from(n + j).ok()?),
+                    col: 0,
+                };
+                let term = Node {
+                    kind: Kind::Arith(
+                        Arith::Mul,
+                        Box::new(program::to_node(&gij.ops, 0)?),
+                        Box::new(u),
+                    ),
+                    col: 0,
+                };
+                sum = Node {
+                    kind: Kind::Arith(Arith::Add, Box::new(sum), Box::new(term)),
+                    col: 0,
+                };
+            }
+            depth = depth.max(program::emit(&sum, &mut ops).ok()?);
+            ops.push(Op::Store(u32::try_from(i).ok()?));
+        }
+        Some(ExprVector { ops, depth, len: n })
+    }
+
+    /// Number of outputs.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// No outputs.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Evaluates every output at inputs `x` and time `t` into `out`, without allocating.
+    ///
+    /// # Panics
+    /// If `x` is shorter than the inputs read or `out` than [`ExprVector::len`]
+    /// (programming errors of the caller).
+    #[inline]
+    pub fn eval_into<S: Scalar>(&self, x: &[S], t: S, out: &mut [S]) {
+        assert!(
+            out.len() >= self.len,
+            "ExprVector::eval_into: out too short"
+        );
+        match self.depth {
+            0..=4 => program::run::<S, 4>(&self.ops, x, t, out),
+            5..=8 => program::run::<S, 8>(&self.ops, x, t, out),
+            9..=16 => program::run::<S, 16>(&self.ops, x, t, out),
+            _ => program::run::<S, MAX_STACK>(&self.ops, x, t, out),
+        };
     }
 }
 
@@ -438,7 +529,7 @@ impl Compiler<'_, '_> {
         let mut ops = Vec::new();
         // Depth 2 at most: both operands are constants.
         let _ = program::emit(&node, &mut ops);
-        let value = program::run::<f64, 4>(&ops, &[], 0.0);
+        let value = program::run::<f64, 4>(&ops, &[], 0.0, &mut []);
         if !value.is_finite() {
             return Err(ExprError::NonFinite {
                 at: self.at(ast.start),

@@ -246,6 +246,11 @@ pub(crate) enum Op {
     Time,
     /// Push `x[i] + c`.
     StateAddC(u32, f64),
+    /// Push `x[i] * c`.
+    StateMulC(u32, f64),
+    /// `top = top + x[i] * c` (a term `g_ij u_j` of a vector field, a
+    /// weighted sum): a push, a multiplication and an addition in one.
+    AddStateMulC(u32, f64),
     /// Pop `b`, then `top = top ∘ b`.
     Arith(Arith),
     /// `top = top + c` (`top - c` is `top + (-c)`, exactly).
@@ -267,6 +272,9 @@ pub(crate) enum Op {
     Powf(f64),
     F1(Func1),
     F2(Func2),
+    /// `out[i] = top`, and the stack is empty again: ends one output of an
+    /// [`super::ExprVector`].
+    Store(u32),
 }
 
 /// Emits `node` into `ops`; returns the stack depth it needs, or the column
@@ -403,14 +411,32 @@ fn push(ops: &mut Vec<Op>, op: Op) {
             ops.pop();
             ops.push(Op::StateAddC(i, c));
         }
+        (Some(Op::State(i)), Op::MulC(c)) => {
+            ops.pop();
+            ops.push(Op::StateMulC(i, c));
+        }
+        (Some(Op::StateMulC(i, c)), Op::Arith(Arith::Add)) => {
+            ops.pop();
+            ops.push(Op::AddStateMulC(i, c));
+        }
+        // `a - x c = a + x (-c)`, exactly.
+        (Some(Op::StateMulC(i, c)), Op::Arith(Arith::Sub)) => {
+            ops.pop();
+            ops.push(Op::AddStateMulC(i, -c));
+        }
+        // `-a + c` is `c - a` ([`Op::CSub`]).
+        (Some(Op::Neg), Op::AddC(c)) => {
+            ops.pop();
+            ops.push(Op::CSub(c));
+        }
         // `(-a) * c = a * (-c)` and `(-a) / c = a / (-c)`, exactly.
         (Some(Op::Neg), Op::MulC(c)) => {
             ops.pop();
-            ops.push(Op::MulC(-c));
+            push(ops, Op::MulC(-c));
         }
         (Some(Op::Neg), Op::DivC(c)) => {
             ops.pop();
-            ops.push(Op::DivC(-c));
+            push(ops, Op::DivC(-c));
         }
         _ => ops.push(op),
     }
@@ -431,6 +457,20 @@ pub(crate) fn to_node(ops: &[Op], col: usize) -> Option<Node> {
                 Arith::Add,
                 bx(leaf(Kind::State(i))),
                 bx(leaf(Kind::Const(c))),
+            )),
+            Op::StateMulC(i, c) => leaf(Kind::Arith(
+                Arith::Mul,
+                bx(leaf(Kind::State(i))),
+                bx(leaf(Kind::Const(c))),
+            )),
+            Op::AddStateMulC(i, c) => leaf(Kind::Arith(
+                Arith::Add,
+                bx(st.pop()?),
+                bx(leaf(Kind::Arith(
+                    Arith::Mul,
+                    bx(leaf(Kind::State(i))),
+                    bx(leaf(Kind::Const(c))),
+                ))),
             )),
             Op::Arith(a) => {
                 let b = st.pop()?;
@@ -473,6 +513,7 @@ pub(crate) fn to_node(ops: &[Op], col: usize) -> Option<Node> {
                 let a = st.pop()?;
                 leaf(Kind::F2(f, bx(a), bx(b)))
             }
+            Op::Store(_) => return None,
         };
         st.push(node);
     }
@@ -494,11 +535,13 @@ fn powi<S: Scalar>(a: S, n: i32) -> S {
     }
 }
 
-/// Runs `ops` with a stack of `D - 1` slots plus the top in a register.
+/// Runs `ops` with a stack of `D - 1` slots plus the top in a register;
+/// [`Op::Store`] writes into `out`.
 ///
-/// `ops` was checked to need at most `D` slots and to leave exactly one value.
+/// `ops` was checked to need at most `D` slots and to leave exactly one value
+/// (a single expression) or to end each output with a store (a vector).
 #[inline(always)]
-pub(crate) fn run<S: Scalar, const D: usize>(ops: &[Op], x: &[S], t: S) -> S {
+pub(crate) fn run<S: Scalar, const D: usize>(ops: &[Op], x: &[S], t: S, out: &mut [S]) -> S {
     let zero = S::from(0.0);
     let mut stack = [zero; D];
     let mut sp = 0usize;
@@ -525,6 +568,12 @@ pub(crate) fn run<S: Scalar, const D: usize>(ops: &[Op], x: &[S], t: S) -> S {
                 sp += 1;
                 top = x[i as usize] + c;
             }
+            Op::StateMulC(i, c) => {
+                stack[sp] = top;
+                sp += 1;
+                top = x[i as usize] * c;
+            }
+            Op::AddStateMulC(i, c) => top += x[i as usize] * c,
             Op::Arith(a) => {
                 sp -= 1;
                 top = a.apply(stack[sp], top);
@@ -543,6 +592,10 @@ pub(crate) fn run<S: Scalar, const D: usize>(ops: &[Op], x: &[S], t: S) -> S {
             Op::F2(f) => {
                 sp -= 1;
                 top = apply2(f, stack[sp], top);
+            }
+            Op::Store(i) => {
+                out[i as usize] = top;
+                sp = 0;
             }
         }
     }

@@ -2,6 +2,8 @@ use std::f64::consts::{E, PI};
 
 use num_dual::{Dual, Dual64};
 use proptest::prelude::*;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use super::program::{Arith, Func1, Op};
 use super::*;
@@ -293,8 +295,7 @@ fn constants_fold_and_programs_fuse() {
     assert_eq!(
         drag.ops,
         vec![
-            Op::State(2),
-            Op::MulC(5.0),
+            Op::StateMulC(2, 5.0),
             Op::AddC(0.1),
             Op::State(2),
             Op::Square,
@@ -680,4 +681,45 @@ proptest! {
             prop_assert!(e.to_string().starts_with("fuzz: column "));
         }
     }
+}
+
+#[test]
+fn a_compiled_vector_field_rounds_as_f_plus_g_u_entry_by_entry() {
+    // ACC's drift and a unicycle-like actuation (state-dependent, zero and
+    // negated entries), against `f_i` then `+= g_ij u_j` in the order of `j`.
+    let scope = Scope::with_states(&["v", "z", "th"])
+        .value("m", 1650.0)
+        .value("v0", 14.0);
+    let c = |text: &str| Expr::compile(text, &scope, "f").unwrap();
+    let f = [c("-(v*v*0.25 + v*5 + 0.1)/m"), c("-v + v0"), c("0")];
+    let g = [
+        c("1/m"),
+        c("0"),
+        c("0"),
+        c("-cos(th)"),
+        c("sin(th)*v"),
+        c("1"),
+    ];
+    let field = ExprVector::affine_field(&f, &g, 2).unwrap();
+    assert_eq!(field.len(), 3);
+    // The g u terms fuse: one instruction each where g_ij is a constant.
+    assert!(field.ops.contains(&Op::AddStateMulC(3, 1.0 / 1650.0)));
+    assert!(field.ops.contains(&Op::CSub(14.0)));
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    for _ in 0..2000 {
+        let x: [f64; 3] = std::array::from_fn(|_| rng.random_range(-30.0..30.0));
+        let u: [f64; 2] = std::array::from_fn(|_| rng.random_range(-1e4..1e4));
+        let input = [x[0], x[1], x[2], u[0], u[1]];
+        let mut out = [0.0; 3];
+        field.eval_into(&input, 0.0, &mut out);
+        for i in 0..3 {
+            let mut want = f[i].eval(&x, 0.0);
+            for j in 0..2 {
+                want += g[i * 2 + j].eval(&x, 0.0) * u[j];
+            }
+            assert_eq!(out[i], want, "entry {i} at {x:?}, {u:?}");
+        }
+    }
+    // Shapes that disagree are refused, not read out of bounds.
+    assert!(ExprVector::affine_field(&f, &g[..5], 2).is_none());
 }

@@ -31,6 +31,7 @@ pub mod spec;
 pub mod system;
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -39,7 +40,7 @@ use crate::core::barrier::{Hocbf, MAX_RELATIVE_DEGREE};
 use crate::core::clf::clf_row;
 use crate::core::composed::{ComposedPlant, ReferenceControl};
 use crate::core::controller::{CbfQpSettings, InputBounds};
-use crate::core::expr::{Binding, Expr, Scope};
+use crate::core::expr::{Binding, Expr, ExprVector, MAX_STACK, Scope};
 use crate::core::learned::MAX_FEATURES;
 use crate::core::system::ControlAffine;
 use crate::learn::problem::BoxLearning;
@@ -56,6 +57,11 @@ pub use spec::SystemSpec;
 pub const SUPPORTED_STATES: &[usize] = &[1, 2, 3, 4, 5, 6, 7, 8, 10, 12];
 /// Control counts an expression-defined system may have.
 pub const SUPPORTED_CONTROLS: &[usize] = &[1, 2, 3, 4];
+// The input buffer of the compiled vector field holds the most states and controls.
+const _: () = assert!(
+    SUPPORTED_STATES[SUPPORTED_STATES.len() - 1] + SUPPORTED_CONTROLS[SUPPORTED_CONTROLS.len() - 1]
+        <= model::MAX_INPUTS
+);
 /// States drawn from the band (or about the start) to check values and degrees.
 pub const CHECK_STATES: usize = 64;
 
@@ -382,11 +388,19 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 g.push(time_free(text, format!("g[{i}][{j}]"))?);
             }
         }
+        let field = ExprVector::affine_field(&f, &g, M).ok_or_else(|| {
+            ck.invalid(
+                "f",
+                format!("{:?}", spec.f),
+                &format!("f + g u within {MAX_STACK} stack slots per entry"),
+            )
+        })?;
         let system = ExprDynamics::<N, M> {
             states: spec.states.clone().into(),
             controls: spec.controls.clone().into(),
             f: f.into(),
             g: g.into(),
+            field: Arc::new(field),
         };
 
         // Time, start, bounds, weights.

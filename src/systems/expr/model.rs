@@ -8,9 +8,9 @@ use std::sync::Arc;
 use crate::core::barrier::{BarrierFunction, Hocbf};
 use crate::core::clf::Lyapunov;
 use crate::core::composed::{ComposedPlant, GoalDistance, ReferenceControl};
-use crate::core::expr::Expr;
+use crate::core::expr::{Expr, ExprVector};
 use crate::core::learned::FeatureMap;
-use crate::core::system::{ControlAffine, Scalar};
+use crate::core::system::{ControlAffine, RK4_SUBSTEPS, Scalar, rk4_with};
 use crate::learn::problem::BoxLearning;
 
 /// `dx/dt = f(x) + g(x) u` with `f` and `g` as expressions of the states
@@ -25,7 +25,13 @@ pub struct ExprDynamics<const N: usize, const M: usize> {
     pub f: Arc<[Expr]>,
     /// `g_ij`, row-major (`N` rows of `M`).
     pub g: Arc<[Expr]>,
+    /// `f + g u` as one program over `(x, u)` ([`ExprVector::affine_field`]).
+    pub field: Arc<ExprVector>,
 }
+
+/// Most states plus controls of an expression system (12 + 4): the size of
+/// the input buffer of [`ExprDynamics::vector_field`].
+pub const MAX_INPUTS: usize = 16;
 
 impl<const N: usize, const M: usize> ControlAffine<N, M> for ExprDynamics<N, M> {
     fn state_names(&self) -> [&str; N] {
@@ -41,6 +47,28 @@ impl<const N: usize, const M: usize> ControlAffine<N, M> for ExprDynamics<N, M> 
     fn actuation<S: Scalar>(&self, x: &[S; N]) -> [[S; M]; N] {
         let t = S::from(0.0);
         std::array::from_fn(|i| std::array::from_fn(|j| self.g[i * M + j].eval(x, t)))
+    }
+    fn vector_field(&self, x: &[f64; N], u: &[f64; M]) -> [f64; N] {
+        self.field_at(u)(x)
+    }
+    fn step(&self, x: &[f64; N], u: &[f64; M], dt: f64) -> [f64; N] {
+        // One input buffer for the whole step: the 16 evaluations of RK4 only
+        // rewrite its states.
+        rk4_with(x, dt, RK4_SUBSTEPS, self.field_at(u))
+    }
+}
+
+impl<const N: usize, const M: usize> ExprDynamics<N, M> {
+    /// `x ↦ f(x) + g(x) u` with `u` held, through the one compiled program.
+    fn field_at(&self, u: &[f64; M]) -> impl FnMut(&[f64; N]) -> [f64; N] + '_ {
+        let mut input = [0.0; MAX_INPUTS];
+        input[N..N + M].copy_from_slice(u);
+        move |x| {
+            input[..N].copy_from_slice(x);
+            let mut out = [0.0; N];
+            self.field.eval_into(&input[..N + M], 0.0, &mut out);
+            out
+        }
     }
 }
 
