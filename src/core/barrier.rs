@@ -349,13 +349,13 @@ impl<B> Hocbf<B> {
         for (j, a_j) in a.iter_mut().enumerate() {
             let us: [Dual<f64>; M] =
                 std::array::from_fn(|l| Dual::new(0.0, if l == j { 1.0 } else { 0.0 }));
-            for k in 1..=m {
+            for (k, drift_k) in lie_drift.iter_mut().enumerate().take(m + 1).skip(1) {
                 let value = lie_k(k, sys, &self.barrier, &xs, ts, &us)?;
                 if j == 0 {
-                    lie_drift[k] = value.re;
+                    *drift_k = value.re;
                 }
                 if k < m {
-                    let tol = 1e-9 * (1.0 + lie_drift[k].abs());
+                    let tol = 1e-9 * (1.0 + drift_k.abs());
                     if value.eps.abs() > tol {
                         return Err(HocbfError::RelativeDegreeTooHigh {
                             degree: m,
