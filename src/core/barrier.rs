@@ -199,8 +199,8 @@ where
     Sys: ControlAffine<N, M> + ?Sized,
     D: Scalar,
 {
-    let f = sys.drift(x);
-    let g = sys.actuation(x);
+    let f = sys.drift(x, t);
+    let g = sys.actuation(x, t);
     let y = std::array::from_fn(|i| {
         let mut fi = f[i];
         for j in 0..M {
@@ -516,10 +516,10 @@ mod tests {
         fn control_names(&self) -> [&'static str; 2] {
             ["ux", "uy"]
         }
-        fn drift<S: Scalar>(&self, _x: &[S; 2]) -> [S; 2] {
+        fn drift<S: Scalar>(&self, _x: &[S; 2], _t: S) -> [S; 2] {
             [S::from(0.0), S::from(0.0)]
         }
-        fn actuation<S: Scalar>(&self, _x: &[S; 2]) -> [[S; 2]; 2] {
+        fn actuation<S: Scalar>(&self, _x: &[S; 2], _t: S) -> [[S; 2]; 2] {
             [[S::from(1.0), S::from(0.0)], [S::from(0.0), S::from(1.0)]]
         }
     }
@@ -576,10 +576,10 @@ mod tests {
             fn control_names(&self) -> [&'static str; 1] {
                 ["j"]
             }
-            fn drift<S: Scalar>(&self, x: &[S; 3]) -> [S; 3] {
+            fn drift<S: Scalar>(&self, x: &[S; 3], _t: S) -> [S; 3] {
                 [x[1], x[2], S::from(0.0)]
             }
-            fn actuation<S: Scalar>(&self, _x: &[S; 3]) -> [[S; 1]; 3] {
+            fn actuation<S: Scalar>(&self, _x: &[S; 3], _t: S) -> [[S; 1]; 3] {
                 [[S::from(0.0)], [S::from(0.0)], [S::from(1.0)]]
             }
         }

@@ -48,8 +48,8 @@ impl<V: Lyapunov<N>, const N: usize> BarrierFunction<N> for Field<'_, V> {
 /// impl ControlAffine<1, 1> for Speed {
 ///     fn state_names(&self) -> [&'static str; 1] { ["v"] }
 ///     fn control_names(&self) -> [&'static str; 1] { ["u"] }
-///     fn drift<S: Scalar>(&self, _x: &[S; 1]) -> [S; 1] { [S::from(0.0)] }
-///     fn actuation<S: Scalar>(&self, _x: &[S; 1]) -> [[S; 1]; 1] { [[S::from(1.0)]] }
+///     fn drift<S: Scalar>(&self, _x: &[S; 1], _t: S) -> [S; 1] { [S::from(0.0)] }
+///     fn actuation<S: Scalar>(&self, _x: &[S; 1], _t: S) -> [[S; 1]; 1] { [[S::from(1.0)]] }
 /// }
 /// struct ToTwenty;  // V = (v - 20)^2
 /// impl Lyapunov<1> for ToTwenty {

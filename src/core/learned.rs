@@ -324,8 +324,8 @@ where
     let mut jx = [[0.0; N]; MAX_FEATURES];
     let mut jt = [0.0; MAX_FEATURES];
     features.jacobian(x, t, o, &mut z[..d], &mut jx[..d], &mut jt[..d]);
-    let f = sys.drift(x);
-    let g = sys.actuation(x);
+    let f = sys.drift(x, t);
+    let g = sys.actuation(x, t);
     for h in surfaces {
         let mut grad = [0.0; MAX_FEATURES];
         let value = h.value_gradient(&z[..d], &mut grad[..d]);

@@ -281,7 +281,7 @@ where
             return Ok(Label::Feasible);
         }
         match qp.solve()? {
-            QpOutcome::Feasible { u } => x = plant.system().step(&x, &u, dt),
+            QpOutcome::Feasible { u } => x = plant.system().step(&x, &u, t, dt),
             QpOutcome::Infeasible => return Ok(Label::Infeasible),
         }
     }

@@ -394,7 +394,7 @@ where
                     relaxed: qp.min_learned_h().is_some_and(|h| h < 0.0),
                     relaxed_on_conflict: qp.relaxed_on_conflict(),
                 });
-                state = plant.system().step(&state, &u, dt);
+                state = plant.system().step(&state, &u, t, dt);
             }
             QpOutcome::Infeasible => {
                 blocking = qp.blocking();

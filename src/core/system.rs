@@ -1,4 +1,5 @@
-//! Control-affine systems `dx/dt = f(x) + g(x) u` (paper eq. "affine"),
+//! Control-affine systems `dx/dt = f(x, t) + g(x, t) u` (paper eq. "affine",
+//! with time allowed for a time-varying plant),
 //! with `x ∈ R^N` and `u ∈ R^M` fixed at compile time.
 //!
 //! A [`ControlAffine`] system writes its drift `f` and actuation `g` once,
@@ -34,13 +35,13 @@ pub const RK4_SUBSTEPS: usize = 4;
 /// impl ControlAffine<2, 1> for DoubleIntegrator {
 ///     fn state_names(&self) -> [&'static str; 2] { ["p", "v"] }
 ///     fn control_names(&self) -> [&'static str; 1] { ["a"] }
-///     fn drift<S: Scalar>(&self, x: &[S; 2]) -> [S; 2] { [x[1], S::from(0.0)] }
-///     fn actuation<S: Scalar>(&self, _x: &[S; 2]) -> [[S; 1]; 2] {
+///     fn drift<S: Scalar>(&self, x: &[S; 2], _t: S) -> [S; 2] { [x[1], S::from(0.0)] }
+///     fn actuation<S: Scalar>(&self, _x: &[S; 2], _t: S) -> [[S; 1]; 2] {
 ///         [[S::from(0.0)], [S::from(1.0)]]
 ///     }
 /// }
 /// // The default step is RK4 with zero-order hold: exact for this linear system.
-/// let x = DoubleIntegrator.step(&[0.0, 1.0], &[2.0], 0.5);
+/// let x = DoubleIntegrator.step(&[0.0, 1.0], &[2.0], 0.0, 0.5);
 /// assert!((x[0] - (0.5 + 0.25)).abs() < 1e-14 && (x[1] - 2.0).abs() < 1e-14);
 /// ```
 pub trait ControlAffine<const N: usize, const M: usize>: Sync {
@@ -49,15 +50,17 @@ pub trait ControlAffine<const N: usize, const M: usize>: Sync {
     fn state_names(&self) -> [&str; N];
     /// Names of the controls.
     fn control_names(&self) -> [&str; M];
-    /// Drift `f(x)`.
-    fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N];
-    /// Actuation `g(x)`: row `i` holds `g_i1 .. g_iM`.
-    fn actuation<S: Scalar>(&self, x: &[S; N]) -> [[S; M]; N];
+    /// Drift `f(x, t)`. Time is a scalar like the states, so that the Lie
+    /// derivatives of a time-varying plant are exact in `t` too; a
+    /// time-invariant system ignores it.
+    fn drift<S: Scalar>(&self, x: &[S; N], t: S) -> [S; N];
+    /// Actuation `g(x, t)`: row `i` holds `g_i1 .. g_iM`.
+    fn actuation<S: Scalar>(&self, x: &[S; N], t: S) -> [[S; M]; N];
 
-    /// `f(x) + g(x) u`.
-    fn vector_field(&self, x: &[f64; N], u: &[f64; M]) -> [f64; N] {
-        let mut out = self.drift(x);
-        let g = self.actuation(x);
+    /// `f(x, t) + g(x, t) u`.
+    fn vector_field(&self, x: &[f64; N], u: &[f64; M], t: f64) -> [f64; N] {
+        let mut out = self.drift(x, t);
+        let g = self.actuation(x, t);
         for (o, gi) in out.iter_mut().zip(&g) {
             for (gij, uj) in gi.iter().zip(u) {
                 *o += gij * uj;
@@ -66,37 +69,39 @@ pub trait ControlAffine<const N: usize, const M: usize>: Sync {
         out
     }
 
-    /// One zero-order-hold step of length `dt` with `u` held constant.
+    /// One zero-order-hold step from time `t` of length `dt` with `u` held constant.
     ///
     /// Default: [`rk4_zoh`] with [`RK4_SUBSTEPS`] substeps.
-    fn step(&self, x: &[f64; N], u: &[f64; M], dt: f64) -> [f64; N] {
-        rk4_zoh(self, x, u, dt, RK4_SUBSTEPS)
+    fn step(&self, x: &[f64; N], u: &[f64; M], t: f64, dt: f64) -> [f64; N] {
+        rk4_zoh(self, x, u, t, dt, RK4_SUBSTEPS)
     }
 }
 
-/// Classical fourth-order Runge–Kutta over `dt` in `substeps` equal substeps,
-/// with the control held (zero-order hold).
+/// Classical fourth-order Runge–Kutta from time `t` over `dt` in `substeps`
+/// equal substeps, with the control held (zero-order hold).
 pub fn rk4_zoh<Sys, const N: usize, const M: usize>(
     sys: &Sys,
     x: &[f64; N],
     u: &[f64; M],
+    t: f64,
     dt: f64,
     substeps: usize,
 ) -> [f64; N]
 where
     Sys: ControlAffine<N, M> + ?Sized,
 {
-    rk4_with(x, dt, substeps, |x| sys.vector_field(x, u))
+    rk4_with(x, t, dt, substeps, |x, t| sys.vector_field(x, u, t))
 }
 
-/// [`rk4_zoh`] on any vector field `field(x)` (the control already held in it):
-/// a system that evaluates `f + g u` faster with state of its own (the
+/// [`rk4_zoh`] on any vector field `field(x, t)` (the control already held in
+/// it): a system that evaluates `f + g u` faster with state of its own (the
 /// compiled expressions of [`crate::systems::expr`]) steps through this.
 pub fn rk4_with<const N: usize>(
     x: &[f64; N],
+    t: f64,
     dt: f64,
     substeps: usize,
-    mut field: impl FnMut(&[f64; N]) -> [f64; N],
+    mut field: impl FnMut(&[f64; N], f64) -> [f64; N],
 ) -> [f64; N] {
     let substeps = substeps.max(1);
     let h = dt / substeps as f64;
@@ -104,11 +109,12 @@ pub fn rk4_with<const N: usize>(
     let along = |x: &[f64; N], k: &[f64; N], s: f64| -> [f64; N] {
         std::array::from_fn(|i| x[i] + s * k[i])
     };
-    for _ in 0..substeps {
-        let k1 = field(&x);
-        let k2 = field(&along(&x, &k1, 0.5 * h));
-        let k3 = field(&along(&x, &k2, 0.5 * h));
-        let k4 = field(&along(&x, &k3, h));
+    for s in 0..substeps {
+        let ts = t + s as f64 * h;
+        let k1 = field(&x, ts);
+        let k2 = field(&along(&x, &k1, 0.5 * h), ts + 0.5 * h);
+        let k3 = field(&along(&x, &k2, 0.5 * h), ts + 0.5 * h);
+        let k4 = field(&along(&x, &k3, h), ts + h);
         for i in 0..N {
             x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
         }
@@ -134,10 +140,10 @@ mod tests {
         fn control_names(&self) -> [&'static str; 1] {
             ["u"]
         }
-        fn drift<S: Scalar>(&self, x: &[S; 1]) -> [S; 1] {
+        fn drift<S: Scalar>(&self, x: &[S; 1], _t: S) -> [S; 1] {
             [-x[0]]
         }
-        fn actuation<S: Scalar>(&self, _x: &[S; 1]) -> [[S; 1]; 1] {
+        fn actuation<S: Scalar>(&self, _x: &[S; 1], _t: S) -> [[S; 1]; 1] {
             [[S::from(1.0)]]
         }
     }
@@ -146,7 +152,7 @@ mod tests {
     fn rk4_matches_the_exact_zero_order_hold_solution() {
         for (x0, u, dt) in [(1.0, 0.0, 0.1), (-2.0, 3.0, 0.1), (0.5, -1.0, 1.0)] {
             let exact = x0 * f64::exp(-dt) + u * (1.0 - f64::exp(-dt));
-            let got = Decay.step(&[x0], &[u], dt)[0];
+            let got = Decay.step(&[x0], &[u], 0.0, dt)[0];
             // Local error of RK4 with 4 substeps: ~ (dt/4)^5 / 120 per substep.
             let bound = 4.0 * (dt / 4.0_f64).powi(5) / 120.0 * (x0.abs() + u.abs()) + 1e-15;
             assert!((got - exact).abs() <= bound, "{got} vs {exact}");

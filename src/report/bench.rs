@@ -472,10 +472,10 @@ impl crate::core::system::ControlAffine<4, 2> for DoubleIntegrator {
     fn control_names(&self) -> [&str; 2] {
         ["ax", "ay"]
     }
-    fn drift<S: crate::core::system::Scalar>(&self, x: &[S; 4]) -> [S; 4] {
+    fn drift<S: crate::core::system::Scalar>(&self, x: &[S; 4], _t: S) -> [S; 4] {
         [x[2], x[3], S::from(0.0), S::from(0.0)]
     }
-    fn actuation<S: crate::core::system::Scalar>(&self, _x: &[S; 4]) -> [[S; 2]; 4] {
+    fn actuation<S: crate::core::system::Scalar>(&self, _x: &[S; 4], _t: S) -> [[S; 2]; 4] {
         let (o, l) = (S::from(0.0), S::from(1.0));
         [[o, o], [o, o], [l, o], [o, l]]
     }

@@ -157,12 +157,12 @@ impl ControlAffine<2, 1> for Acc {
     fn control_names(&self) -> [&'static str; 1] {
         ["u"]
     }
-    fn drift<S: Scalar>(&self, x: &[S; 2]) -> [S; 2] {
+    fn drift<S: Scalar>(&self, x: &[S; 2], _t: S) -> [S; 2] {
         let [f0, f1, f2] = self.1;
         let drag = x[0] * x[0] * f2 + x[0] * f1 + f0;
         [-drag / self.0, -x[0] + self.2]
     }
-    fn actuation<S: Scalar>(&self, _x: &[S; 2]) -> [[S; 1]; 2] {
+    fn actuation<S: Scalar>(&self, _x: &[S; 2], _t: S) -> [[S; 1]; 2] {
         [[S::from(1.0 / self.0)], [S::from(0.0)]]
     }
 }

@@ -29,6 +29,8 @@ pub mod model;
 mod ops;
 pub mod spec;
 pub mod system;
+#[cfg(test)]
+mod tests;
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -357,23 +359,14 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 &format!("one row per state ({N}), each of one expression per control ({M})"),
             ));
         }
-        let dyn_scope = scope(&[&states, &params]);
-        // `t` is known to the scope of `f` and `g` only to say why it is refused.
+        // f and g: of the states, parameters and time (a time-varying plant).
         let time_scope = scope(&[&states, &params, &time]);
-        let time_free = |text: &str, field: String| -> Result<Expr, ScenarioError> {
-            let e = compile(text, &time_scope, &field, ck)?;
-            if e.uses_time() {
-                return Err(ck.invalid(
-                    &field,
-                    format!("{text:?}"),
-                    "an expression of the states and parameters: time-varying dynamics (`t` in f or g) are not supported yet",
-                ));
-            }
-            Ok(e)
-        };
+        let entry = |text: &str, field: String| compile(text, &time_scope, &field, ck);
+        // The goal's distance and speed: of the states (arrival is a place).
+        let dyn_scope = scope(&[&states, &params]);
         let mut f = Vec::with_capacity(N);
         for (i, text) in spec.f.iter().enumerate() {
-            f.push(time_free(text, format!("f[{i}]"))?);
+            f.push(entry(text, format!("f[{i}]"))?);
         }
         let mut g = Vec::with_capacity(N * M);
         for (i, row) in spec.g.iter().enumerate() {
@@ -385,7 +378,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                 ));
             }
             for (j, text) in row.iter().enumerate() {
-                g.push(time_free(text, format!("g[{i}][{j}]"))?);
+                g.push(entry(text, format!("g[{i}][{j}]"))?);
             }
         }
         let field = ExprVector::affine_field(&f, &g, M).ok_or_else(|| {
@@ -822,7 +815,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         let sys = &self.plant.system;
         let at = |x: &[f64; N]| format!("{x:?}");
         for x in &states {
-            let f = sys.drift(x);
+            let f = sys.drift(x, 0.0);
             if let Some(i) = f.iter().position(|v| !v.is_finite()) {
                 return Err(ck.invalid(
                     &format!("f[{i}]"),
@@ -830,7 +823,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                     "a finite value at every sampled state",
                 ));
             }
-            let g = sys.actuation(x);
+            let g = sys.actuation(x, 0.0);
             for (i, row) in g.iter().enumerate() {
                 if let Some(j) = row.iter().position(|v| !v.is_finite()) {
                     return Err(ck.invalid(

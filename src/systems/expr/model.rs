@@ -13,8 +13,8 @@ use crate::core::learned::FeatureMap;
 use crate::core::system::{ControlAffine, RK4_SUBSTEPS, Scalar, rk4_with};
 use crate::learn::problem::BoxLearning;
 
-/// `dx/dt = f(x) + g(x) u` with `f` and `g` as expressions of the states
-/// (and the scenario's parameters, folded in).
+/// `dx/dt = f(x, t) + g(x, t) u` with `f` and `g` as expressions of the
+/// states and time (and the scenario's parameters, folded in).
 #[derive(Clone, Debug)]
 pub struct ExprDynamics<const N: usize, const M: usize> {
     /// State names.
@@ -40,33 +40,31 @@ impl<const N: usize, const M: usize> ControlAffine<N, M> for ExprDynamics<N, M> 
     fn control_names(&self) -> [&str; M] {
         std::array::from_fn(|j| self.controls[j].as_str())
     }
-    fn drift<S: Scalar>(&self, x: &[S; N]) -> [S; N] {
-        let t = S::from(0.0);
+    fn drift<S: Scalar>(&self, x: &[S; N], t: S) -> [S; N] {
         std::array::from_fn(|i| self.f[i].eval(x, t))
     }
-    fn actuation<S: Scalar>(&self, x: &[S; N]) -> [[S; M]; N] {
-        let t = S::from(0.0);
+    fn actuation<S: Scalar>(&self, x: &[S; N], t: S) -> [[S; M]; N] {
         std::array::from_fn(|i| std::array::from_fn(|j| self.g[i * M + j].eval(x, t)))
     }
-    fn vector_field(&self, x: &[f64; N], u: &[f64; M]) -> [f64; N] {
-        self.field_at(u)(x)
+    fn vector_field(&self, x: &[f64; N], u: &[f64; M], t: f64) -> [f64; N] {
+        self.field_at(u)(x, t)
     }
-    fn step(&self, x: &[f64; N], u: &[f64; M], dt: f64) -> [f64; N] {
+    fn step(&self, x: &[f64; N], u: &[f64; M], t: f64, dt: f64) -> [f64; N] {
         // One input buffer for the whole step: the 16 evaluations of RK4 only
         // rewrite its states.
-        rk4_with(x, dt, RK4_SUBSTEPS, self.field_at(u))
+        rk4_with(x, t, dt, RK4_SUBSTEPS, self.field_at(u))
     }
 }
 
 impl<const N: usize, const M: usize> ExprDynamics<N, M> {
-    /// `x ↦ f(x) + g(x) u` with `u` held, through the one compiled program.
-    fn field_at(&self, u: &[f64; M]) -> impl FnMut(&[f64; N]) -> [f64; N] + '_ {
+    /// `(x, t) ↦ f(x, t) + g(x, t) u` with `u` held, through the one compiled program.
+    fn field_at(&self, u: &[f64; M]) -> impl FnMut(&[f64; N], f64) -> [f64; N] + '_ {
         let mut input = [0.0; MAX_INPUTS];
         input[N..N + M].copy_from_slice(u);
-        move |x| {
+        move |x, t| {
             input[..N].copy_from_slice(x);
             let mut out = [0.0; N];
-            self.field.eval_into(&input[..N + M], 0.0, &mut out);
+            self.field.eval_into(&input[..N + M], t, &mut out);
             out
         }
     }

@@ -25,7 +25,7 @@ impl ControlAffine<4, 2> for Unicycle {
     fn control_names(&self) -> [&'static str; 2] {
         ["u1", "u2"]
     }
-    fn drift<S: Scalar>(&self, x: &[S; 4]) -> [S; 4] {
+    fn drift<S: Scalar>(&self, x: &[S; 4], _t: S) -> [S; 4] {
         [
             x[3] * x[2].cos(),
             x[3] * x[2].sin(),
@@ -33,11 +33,11 @@ impl ControlAffine<4, 2> for Unicycle {
             S::from(0.0),
         ]
     }
-    fn actuation<S: Scalar>(&self, _x: &[S; 4]) -> [[S; 2]; 4] {
+    fn actuation<S: Scalar>(&self, _x: &[S; 4], _t: S) -> [[S; 2]; 4] {
         let (zero, one) = (S::from(0.0), S::from(1.0));
         [[zero, zero], [zero, zero], [one, zero], [zero, one]]
     }
-    fn step(&self, x: &[f64; 4], u: &[f64; 2], dt: f64) -> [f64; 4] {
+    fn step(&self, x: &[f64; 4], u: &[f64; 2], _t: f64, dt: f64) -> [f64; 4] {
         unicycle_exact_step(x, u, dt)
     }
 }
@@ -449,7 +449,7 @@ mod tests {
                 assert!((exact[i] - reference[i]).abs() < 1e-13 * (1.0 + reference[i].abs()));
             }
             // RK4 on a 1e-4 grid (the generic default step) as an independent oracle.
-            let rk4 = rk4_zoh(&Unicycle, &s, &u, 0.1, 1000);
+            let rk4 = rk4_zoh(&Unicycle, &s, &u, 0.0, 0.1, 1000);
             for i in 0..4 {
                 assert!((exact[i] - rk4[i]).abs() < 1e-12, "u={u:?} i={i}");
             }

@@ -444,7 +444,7 @@ mod tests {
                 let Some(u) = out.control() else {
                     return Err(proptest::test_runner::TestCaseError::fail(format!("infeasible at {x:?}")));
                 };
-                x = plant.system().step(&x, &u, 0.1);
+                x = plant.system().step(&x, &u, 0.0, 0.1);
             }
         }
     }
