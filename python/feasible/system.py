@@ -74,7 +74,7 @@ def _bounds(bounds: Any) -> dict:
 
 
 class System:
-    """A control-affine system ``dx/dt = f(x) + g(x) u`` with its barriers,
+    """A control-affine system ``dx/dt = f(x, t) + g(x, t) u`` with its barriers,
     objective, bounds and learning settings, defined by expressions.
 
     Every argument is a field of a scenario file with ``system = "expr"``;
