@@ -666,18 +666,10 @@ pub fn check_samples(samples: usize) -> Result<(), AppError> {
     Ok(())
 }
 
-/// Parses `values` (row-major, one sample per row) into samples of `problem`
-/// and labels them with `surfaces`.
-pub fn label_values<L, const N: usize, const M: usize>(
-    problem: &L,
-    values: &[f64],
-    surfaces: &[Hypersurface],
-    horizon: Option<usize>,
-) -> Result<Vec<i8>, AppError>
-where
-    L: LearningProblem<N, M>,
-{
-    let names = problem.sample_names();
+/// Checks states before they are labelled: `values` (row-major) make rows
+/// of the columns `names`, each a finite number of magnitude at most
+/// [`crate::systems::MAX_MAGNITUDE`]; the error names the state and column.
+pub fn check_states(names: &[String], values: &[f64]) -> Result<(), AppError> {
     let k = names.len();
     if !values.len().is_multiple_of(k) {
         return Err(AppError::Input(format!(
@@ -698,6 +690,23 @@ where
             values[i]
         )));
     }
+    Ok(())
+}
+
+/// Parses `values` (row-major, one sample per row) into samples of `problem`
+/// and labels them with `surfaces`.
+pub fn label_values<L, const N: usize, const M: usize>(
+    problem: &L,
+    values: &[f64],
+    surfaces: &[Hypersurface],
+    horizon: Option<usize>,
+) -> Result<Vec<i8>, AppError>
+where
+    L: LearningProblem<N, M>,
+{
+    let names = problem.sample_names();
+    let k = names.len();
+    check_states(&names, values)?;
     let samples: Vec<L::Sample> = values
         .chunks(k)
         .filter_map(|c| problem.sample_from(c))

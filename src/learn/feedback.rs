@@ -44,8 +44,9 @@ use thiserror::Error;
 use crate::core::controller::ControlError;
 use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES, SurfaceError};
 use crate::core::plant::Label;
-use crate::learn::metrics::{Evaluation, Measured, evaluate, wilson_upper};
-use crate::learn::problem::{LearningProblem, Region, label_all, sample_features, sample_many};
+use crate::learn::labeller::{Entry, Labeller, Via, enter};
+use crate::learn::metrics::{Evaluation, Measured, evaluate_via, wilson_upper};
+use crate::learn::problem::{LearningProblem, Region, sample_features, sample_many};
 use crate::learn::svm::{SvmError, SvmModel, SvmParams, fit};
 
 /// How a new hypersurface combines with the previous ones (paper §IV-C leaves it open).
@@ -362,6 +363,13 @@ pub enum LearnError {
     /// A fitted surface is unusable.
     #[error("hypersurface: {0}")]
     Surface(#[from] SurfaceError),
+    /// A [`Labeller`] failed, or returned other than one label per state.
+    #[error("labelling elsewhere: {0}")]
+    Labeller(String),
+    /// The loop was entered only to label states
+    /// ([`crate::learn::labeller::label_for_training`]) and stopped there.
+    #[error("the training run was started only to label states, and stopped at its entry")]
+    Probed,
 }
 
 /// One row of the training table (paper Tables I–II).
@@ -438,7 +446,8 @@ fn first_qp_share<L, const N: usize, const M: usize>(
     problem: &L,
     pool: &[(L::Sample, i8)],
     current: &[Hypersurface],
-) -> Result<f64, ControlError>
+    via: Via<'_>,
+) -> Result<f64, LearnError>
 where
     L: LearningProblem<N, M> + ?Sized,
 {
@@ -446,7 +455,7 @@ where
     if negatives.is_empty() {
         return Ok(1.0);
     }
-    let first = label_all(problem, &negatives, current, Some(1))?;
+    let first = via.label_all(problem, &negatives, current, Some(1))?;
     let failing = first.iter().filter(|l| **l == Label::Infeasible).count();
     Ok(failing as f64 / negatives.len() as f64)
 }
@@ -533,11 +542,12 @@ fn label_counts<L, const N: usize, const M: usize>(
     samples: &[L::Sample],
     surfaces: &[Hypersurface],
     horizon: Option<usize>,
+    via: Via<'_>,
 ) -> Result<(Vec<Label>, usize, usize), LearnError>
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    let labels = label_all(problem, samples, surfaces, horizon)?;
+    let labels = via.label_all(problem, samples, surfaces, horizon)?;
     let admissible = labels
         .iter()
         .filter(|l| **l != Label::NotAdmissible)
@@ -598,7 +608,11 @@ fn svm_features<L, const N: usize, const M: usize>(
     out.extend_from_slice(&z[..d]);
 }
 
-/// Runs feedback training on `problem` from `seed`.
+/// Runs feedback training on `problem` from `seed`, labelling on this
+/// process's rayon pool, or with the labeller that
+/// [`crate::learn::labeller::with_labeller`] set on this thread (a
+/// [`crate::learn::labeller::label_for_training`] request is answered
+/// instead, with [`LearnError::Probed`]).
 pub fn train<L, const N: usize, const M: usize>(
     problem: &L,
     settings: &LearnSettings,
@@ -608,6 +622,31 @@ pub fn train<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
+    match enter(problem) {
+        Entry::Probed => Err(LearnError::Probed),
+        Entry::Train(labeller) => {
+            train_with(problem, settings, seed, progress, labeller.as_deref())
+        }
+    }
+}
+
+/// [`train`] with every labelling call (rates, top-ups, boundary states,
+/// the final evaluation) going to `labeller` (`None`: this process's rayon
+/// pool). The samples are drawn here whatever the labeller, so the result
+/// is the same for a labeller that returns the labels [`label_all`] gives.
+///
+/// [`label_all`]: crate::learn::problem::label_all
+pub fn train_with<L, const N: usize, const M: usize>(
+    problem: &L,
+    settings: &LearnSettings,
+    seed: u64,
+    progress: Progress<'_>,
+    labeller: Option<&dyn Labeller>,
+) -> Result<Trained<L::Sample>, LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let via = Via::new(labeller);
     settings.validate()?;
     let d = problem.features().dim();
     let scale = settings.feature_scale.as_deref();
@@ -645,7 +684,7 @@ where
             Region::Band,
             seed_for(seed, k, 1),
         );
-        let (labels, admissible, infeasible) = label_counts(problem, &states, &current, None)?;
+        let (labels, admissible, infeasible) = label_counts(problem, &states, &current, None, via)?;
         let rate = Measured::new(infeasible, admissible).value;
         let labelled: Vec<(L::Sample, i8)> = states
             .iter()
@@ -689,7 +728,7 @@ where
         // shows that (nearly) all of them do.
         let first_qp_decides = !settings.shuffle
             && class_count(&pool, -1) < needed
-            && first_qp_share(problem, &pool, &current)? >= FIRST_QP_SHARE;
+            && first_qp_share(problem, &pool, &current, via)? >= FIRST_QP_SHARE;
         let mut batch = 0;
         while class_count(&pool, -1) < needed
             && batch < settings.top_up_batches
@@ -710,7 +749,7 @@ where
                 // The feasible class is full: only infeasible states can be
                 // used, and those whose first QP is infeasible are decided
                 // there (their horizon-N label is -1); the rest are not run.
-                let first = label_all(problem, &extra, &current, Some(1))?;
+                let first = via.label_all(problem, &extra, &current, Some(1))?;
                 pool.extend(
                     extra
                         .iter()
@@ -721,13 +760,13 @@ where
             } else if settings.shuffle {
                 // Shuffled, the split may draw any state of the pool: the
                 // whole batch is labelled, as its draw depends on the pool.
-                let labels = label_all(problem, &extra, &current, None)?;
+                let labels = via.label_all(problem, &extra, &current, None)?;
                 pool.extend(extra.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
             } else {
                 // Both classes may be short: label in order, chunk by chunk,
                 // until both are full (later states are never reached).
                 for chunk in extra.chunks(TOP_UP_CHUNK) {
-                    let labels = label_all(problem, chunk, &current, None)?;
+                    let labels = via.label_all(problem, chunk, &current, None)?;
                     pool.extend(chunk.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
                     if class_count(&pool, 1) >= needed && class_count(&pool, -1) >= needed {
                         break;
@@ -750,6 +789,7 @@ where
                 &near,
                 &current,
                 Some(settings.boundary_horizon.max(1)),
+                via,
             )?;
             // Boundary states go first so the balanced split sees them.
             let mut front: Vec<(L::Sample, i8)> = near
@@ -842,7 +882,7 @@ where
         current = active.iter().map(|&i| surfaces[i].clone()).collect();
     }
     progress("final evaluation", table.len(), table.len() + 1);
-    let evaluation = evaluate(problem, &current, settings, seed)?;
+    let evaluation = evaluate_via(problem, &current, settings, seed, via)?;
     Ok(Trained {
         table,
         models,
@@ -857,6 +897,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learn::problem::label_all;
     use crate::systems::unicycle::Scenario;
     use crate::systems::unicycle::model::training_setup;
 

@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Label;
 use crate::learn::feedback::{IterationRow, LearnError, LearnSettings, seed_for};
-use crate::learn::problem::{LearningProblem, Region, inside_surfaces, label_all, sample_many};
+use crate::learn::labeller::Via;
+use crate::learn::problem::{LearningProblem, Region, inside_surfaces, sample_many};
 
 /// A rate with the count behind it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -65,13 +66,29 @@ pub fn evaluate<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    evaluate_with(
+    evaluate_via(problem, surfaces, settings, seed, Via::LOCAL)
+}
+
+/// [`evaluate`] with its labels from `via` (the final evaluation of a
+/// training run whose labels go to a [`crate::learn::labeller::Labeller`]).
+pub fn evaluate_via<L, const N: usize, const M: usize>(
+    problem: &L,
+    surfaces: &[Hypersurface],
+    settings: &LearnSettings,
+    seed: u64,
+    via: Via<'_>,
+) -> Result<Evaluation, LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    measure(
         problem,
         surfaces,
         settings.test_samples,
         settings.generalization_samples,
         settings.test_until_admissible,
         seed,
+        via,
     )
 }
 
@@ -94,6 +111,30 @@ pub fn evaluate_with<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
+    measure(
+        problem,
+        surfaces,
+        test_samples,
+        generalization_samples,
+        until_admissible,
+        seed,
+        Via::LOCAL,
+    )
+}
+
+/// [`evaluate_with`], labelling through `via`.
+fn measure<L, const N: usize, const M: usize>(
+    problem: &L,
+    surfaces: &[Hypersurface],
+    test_samples: usize,
+    generalization_samples: usize,
+    until_admissible: bool,
+    seed: u64,
+    via: Via<'_>,
+) -> Result<Evaluation, LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
     let count = |labels: &[Label], which: Label| labels.iter().filter(|l| **l == which).count();
     let mut test = Vec::new();
     let mut with = Vec::new();
@@ -109,7 +150,7 @@ where
             Region::Band,
             seed_for(seed, 1000 + batch, 2),
         );
-        with.extend(label_all(problem, &states, surfaces, None)?);
+        with.extend(via.label_all(problem, &states, surfaces, None)?);
         test.extend(states);
         if with.len() - count(&with, Label::NotAdmissible) >= test_samples {
             break;
@@ -123,11 +164,11 @@ where
         Region::Generalization,
         seed_for(seed, 1000, 3),
     );
-    let gen_with = label_all(problem, &gen_states, surfaces, None)?;
+    let gen_with = via.label_all(problem, &gen_states, surfaces, None)?;
     let gen_adm = gen_with.len() - count(&gen_with, Label::NotAdmissible);
     let generalization_rate = Measured::new(count(&gen_with, Label::Infeasible), gen_adm);
     // H >= 0 share among states inside every C_i (admissible without learned rows).
-    let gen_plain = label_all(problem, &gen_states, &[], None)?;
+    let gen_plain = via.label_all(problem, &gen_states, &[], None)?;
     let gen_in_c = gen_plain.len() - count(&gen_plain, Label::NotAdmissible);
     let gen_h_ok = gen_plain
         .iter()
@@ -139,7 +180,7 @@ where
     // draws the same batches, and the label cache then serves them.
     let mut test_plain = Vec::with_capacity(test.len());
     for batch in test.chunks(test_samples.max(1)) {
-        test_plain.extend(label_all(problem, batch, &[], None)?);
+        test_plain.extend(via.label_all(problem, batch, &[], None)?);
     }
     let mut feasible_plain = 0;
     let mut covered = 0;

@@ -153,6 +153,12 @@ pub fn reset_cancel() {
     CANCEL.store(false, Ordering::Relaxed);
 }
 
+/// Whether [`request_cancel`] was called since the last [`reset_cancel`]
+/// (for a [`crate::learn::labeller::Labeller`] that waits on other machines).
+pub fn cancel_requested() -> bool {
+    CANCEL.load(Ordering::Relaxed)
+}
+
 /// Labels without learned rows already computed in this process, keyed by
 /// [`LearningProblem::label_key`], horizon and a 128-bit digest of the
 /// samples' coordinates (`docs/method.md`, section 8: studies of one
