@@ -262,6 +262,56 @@ pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
     Ok(p)
 }
 
+/// One of `count` contiguous shards of a list of rows, the `index`-th
+/// (1-based): `feasible label --shard K/N`, for the array jobs of a batch
+/// scheduler (Slurm's `--array=1-N`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// Which shard, `1..=count`.
+    pub index: u64,
+    /// How many shards.
+    pub count: u64,
+}
+
+impl Shard {
+    /// The rows of this shard among `rows` rows: `[(K-1) rows / N, K rows / N)`,
+    /// so that the `N` shards cover the rows in order, their sizes differing
+    /// by one at most (a shard past the rows is empty).
+    pub fn range(&self, rows: usize) -> std::ops::Range<usize> {
+        let at = |k: u64| (u128::from(k) * rows as u128 / u128::from(self.count.max(1))) as usize;
+        at(self.index - 1)..at(self.index)
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// A shard `K/N` of a command-line flag: whole numbers with `1 <= K <= N`.
+pub fn parse_shard(s: &str) -> Result<Shard, String> {
+    let expected = "expected K/N, the K-th of N shards with 1 <= K <= N (e.g. 1/4)";
+    let Some((k, n)) = s.split_once('/') else {
+        return Err(format!("{expected}, got `{s}`"));
+    };
+    let whole = |part: &str| {
+        part.trim()
+            .parse::<u64>()
+            .map_err(|_| format!("{expected}: `{part}` is not a whole number"))
+    };
+    let (index, count) = (whole(k)?, whole(n)?);
+    if count == 0 {
+        return Err(format!(
+            "{expected}: N = 0, there must be at least one shard"
+        ));
+    }
+    if !(1..=count).contains(&index) {
+        return Err(format!("{expected}: K = {index} is not in 1..={count}"));
+    }
+    Ok(Shard { index, count })
+}
+
 /// Parses CSV text with exactly the columns `header` (in order) of finite
 /// numbers, at most [`MAX_CSV_ROWS`] rows.
 pub fn parse_numeric_csv(
@@ -663,6 +713,38 @@ mod tests {
             "{e}"
         );
         assert!(out.join("c.txt").exists());
+    }
+
+    #[test]
+    fn shards_cover_the_rows_in_order() {
+        for rows in [0usize, 1, 2, 7, 10, 1001] {
+            for count in [1u64, 2, 3, 8, 20] {
+                let ranges: Vec<_> = (1..=count)
+                    .map(|index| Shard { index, count }.range(rows))
+                    .collect();
+                assert_eq!(ranges[0].start, 0);
+                assert_eq!(ranges[ranges.len() - 1].end, rows);
+                for w in ranges.windows(2) {
+                    assert_eq!(w[0].end, w[1].start, "{rows} rows, {count} shards");
+                }
+                let sizes: Vec<usize> = ranges.iter().map(|r| r.len()).collect();
+                let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+                assert!(hi - lo <= 1, "{rows} rows, {count} shards: {sizes:?}");
+            }
+        }
+        assert_eq!(parse_shard("2/3"), Ok(Shard { index: 2, count: 3 }));
+        for (bad, needle) in [
+            ("0/2", "K = 0"),
+            ("3/2", "K = 3"),
+            ("1/0", "N = 0"),
+            ("a/b", "`a`"),
+            ("1/b", "`b`"),
+            ("-1/2", "`-1`"),
+            ("12", "got `12`"),
+        ] {
+            let e = parse_shard(bad).unwrap_err();
+            assert!(e.contains(needle) && e.contains("K/N"), "{bad}: {e}");
+        }
     }
 
     #[test]

@@ -8,7 +8,9 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use feasible::api::{Event, Model, MonteCarloOptions, SimOptions, SystemScenario};
-use feasible::io::{BROKEN_PIPE_EXIT, IoError, check_output, check_output_dir, parse_numeric_csv};
+use feasible::io::{
+    BROKEN_PIPE_EXIT, IoError, Shard, check_output, check_output_dir, parse_numeric_csv,
+};
 use feasible::learn::{format_evaluation, format_table};
 use feasible::report::progress::{EventLog, Reporter};
 use feasible::report::summary::summary_text;
@@ -200,6 +202,12 @@ struct LabelArgs {
     /// Learned constraint in the QP and in admissibility.
     #[arg(long)]
     constraint: Option<String>,
+    /// Label only the K-th of N contiguous shards of the input rows (1 <= K <= N), for
+    /// array jobs (Slurm: `--shard $SLURM_ARRAY_TASK_ID/N` with `--array=1-N`). Every
+    /// shard's output has the header; the N outputs in order, less their repeated
+    /// headers, are the labels of the whole input.
+    #[arg(long, value_name = "K/N", value_parser = feasible::io::parse_shard)]
+    shard: Option<Shard>,
 }
 
 /// `println!` to the checked standard output ([`feasible::io::print`]): a
@@ -282,8 +290,20 @@ fn run_label(args: LabelArgs) -> Result<()> {
     let names = scenario.sample_names()?;
     let header: Vec<&str> = names.iter().map(String::as_str).collect();
     let rows = parse_numeric_csv(&text, &header, &name)?;
-    let values: Vec<f64> = rows.into_iter().flatten().collect();
-    let labels = scenario.label(&values, Some(args.horizon), model.as_ref())?;
+    // Every shard reads (and checks) the whole input, and labels its rows.
+    let range = args.shard.map_or(0..rows.len(), |s| s.range(rows.len()));
+    let values: Vec<f64> = rows[range.clone()].iter().flatten().copied().collect();
+    let labels = scenario.label(&values, Some(args.horizon), model.as_ref());
+    let labels = match args.shard {
+        Some(s) => labels.with_context(|| {
+            format!(
+                "--shard {s}: data rows {} to {} of the input (its states counted from 0)",
+                range.start + 1,
+                range.end
+            )
+        })?,
+        None => labels?,
+    };
     let mut out = String::from("label\n");
     for l in labels {
         out.push_str(&format!("{l}\n"));

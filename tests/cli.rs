@@ -290,6 +290,61 @@ fn label_via_stdin_and_input_agree() {
     assert_eq!(labels[3], "1", "{a}");
 }
 
+/// `--shard K/N`: the shards' outputs in order, less their repeated
+/// headers, are the output of the whole input; every shard has the header.
+#[test]
+fn label_shards_concatenate_to_the_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut csv = String::from("dx,dy,theta,v\n");
+    // Around the disk at (-4.5, 4.5) of the type, heading roughly at it.
+    for i in 0..23 {
+        let a = f64::from(i) * 0.27;
+        let r = 7.5 + f64::from(i % 5) * 0.8;
+        csv.push_str(&format!(
+            "{},{},{},{}\n",
+            -4.5 + r * a.cos(),
+            4.5 + r * a.sin(),
+            a + std::f64::consts::PI - 0.3 * f64::from(i % 3),
+            0.3 + 0.08 * f64::from(i)
+        ));
+    }
+    let input = write(dir.path(), "states.csv", &csv);
+    let label = |shard: Option<&str>| {
+        let mut args = vec![
+            "label",
+            "robot-irregular",
+            "--horizon",
+            "60",
+            "--input",
+            input.to_str().unwrap(),
+        ];
+        if let Some(s) = shard {
+            args.extend(["--shard", s]);
+        }
+        ok(&run_in(dir.path(), &args, None), "label --shard")
+    };
+    let whole = label(None);
+    assert_eq!(whole.lines().count(), 24, "{whole}");
+    for n in [1, 2, 3, 30] {
+        let mut joined = String::from("label\n");
+        for k in 1..=n {
+            let part = label(Some(&format!("{k}/{n}")));
+            let (header, rows) = part.split_once('\n').unwrap();
+            assert_eq!(header, "label", "shard {k}/{n}");
+            // Contiguous shards whose sizes differ by one at most.
+            let count = rows.lines().count();
+            assert!(count == 23 / n || count == 23 / n + 1, "{k}/{n}: {count}");
+            joined.push_str(rows);
+        }
+        assert_eq!(joined, whole, "{n} shards");
+    }
+    // Both classes occur, so the comparison is not between constant columns.
+    assert!(
+        whole.lines().any(|l| l == "1") && whole.lines().any(|l| l == "-1"),
+        "{whole}"
+    );
+}
+
 #[test]
 fn train_evaluate_and_simulate_with_the_constraint() {
     let model = model_arg();
@@ -573,6 +628,26 @@ fn bad_flags_are_rejected() {
             &["--horizon"],
         ),
         (&["label", "robot-regular"], &["--horizon"]),
+        (
+            &["label", "robot-regular", "--horizon", "1", "--shard", "0/2"],
+            &["--shard", "K = 0", "1 <= K <= N"],
+        ),
+        (
+            &["label", "robot-regular", "--horizon", "1", "--shard", "3/2"],
+            &["--shard", "K = 3"],
+        ),
+        (
+            &["label", "robot-regular", "--horizon", "1", "--shard", "a/b"],
+            &["--shard", "`a` is not a whole number"],
+        ),
+        (
+            &["label", "robot-regular", "--horizon", "1", "--shard", "1/0"],
+            &["--shard", "N = 0"],
+        ),
+        (
+            &["label", "robot-regular", "--horizon", "1", "--shard", "2"],
+            &["--shard", "K/N"],
+        ),
         (
             &["train", "robot-regular", "--threads", "0"],
             &["--threads", "1..=1024"],
