@@ -27,6 +27,11 @@ Arrays go in and out as numpy arrays (float64 inputs that are C-contiguous
 are read in place). Long calls release the GIL, run on a rayon pool
 (``threads=``; results do not depend on it) and stop on Ctrl-C with
 ``KeyboardInterrupt``. Bad input raises ``ValueError`` naming the field.
+
+More than one machine: ``label`` and ``train`` take ``executor=``, any
+``concurrent.futures``-style executor (Dask's ``client.get_executor()``, a
+``ProcessPoolExecutor``); the labels go to its workers in contiguous tasks
+(:mod:`feasible._cluster`) and the results are those of a local call.
 """
 
 from ._feasible import (

@@ -1,7 +1,7 @@
 """Type stubs of the native module ``feasible._feasible`` (re-exported by ``feasible``)."""
 
 import os
-from typing import Any, Callable, Dict, List, Optional, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Protocol, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -13,6 +13,11 @@ BUILTIN: Tuple[str, ...]
 _Path = Union[str, "os.PathLike[str]"]
 _Progress = Union[bool, None, Callable[[str, int, int], Any]]
 _Floats = npt.ArrayLike
+
+class _Executor(Protocol):
+    """Anything with ``submit(fn, *args)`` returning a future with ``result()``."""
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Any: ...
 
 class Scenario:
     """A scenario of any built-in system (robot, overtaking car, adaptive cruise
@@ -66,22 +71,30 @@ class Scenario:
         horizon: Optional[int] = None,
         model: Union["Model", _Path, None] = None,
         threads: Optional[int] = None,
+        executor: Optional[_Executor] = None,
+        task_size: Optional[int] = None,
     ) -> npt.NDArray[np.int8]:
         """Labels ``(n, k)`` states (columns :attr:`sample_names`): ``1`` feasible for
         ``horizon`` QPs in a row, ``-1`` infeasible within them, ``0`` not admissible.
-        ``threads`` sizes the rayon pool (labels do not depend on it)."""
+        ``threads`` sizes the rayon pool (labels do not depend on it). With ``executor``
+        (``submit(fn, *args)`` returning futures: ``concurrent.futures``, Dask's
+        ``client.get_executor()``), contiguous tasks of ``task_size`` states are
+        labelled on its workers and merged in order: the same labels."""
     def train(
         self,
         features: Optional[str] = None,
         seed: Optional[int] = 1,
         progress: _Progress = True,
         threads: Optional[int] = None,
+        executor: Optional[_Executor] = None,
+        task_size: Optional[int] = None,
     ) -> "Model":
         """Feedback training from ``seed`` (``feasible train SCENARIO --seed SEED``).
         ``features``: ``"paper"``/``"relative"``, ``"polar"``, ``"bearing"``, ``"oriented"``,
         ``"nearest"`` (robot); ``"paper"``/``"relative"``, ``"polar"``, ``"closing"``
         (overtaking). ``progress``: print stages on stderr, or a callable
-        ``f(phase, done, total)``."""
+        ``f(phase, done, total)``. With ``executor``, every labelling call of the loop
+        runs on its workers (sampling and fits stay here): the same model file."""
     def evaluate(
         self,
         model: Union["Model", _Path],
@@ -212,3 +225,10 @@ def qp_solve(
 ) -> QpResult:
     """``minimize ½xᵀPx + qᵀx s.t. A x >= b`` exactly; ``status`` ``"solved"`` or
     ``"infeasible"`` (with a Farkas certificate)."""
+
+def _label_task(task: str, states: npt.NDArray[np.float64]) -> npt.NDArray[np.int8]:
+    """The worker side of ``executor=``: labels one shard of an executor task
+    (``feasible._cluster.label_shard``)."""
+
+def _cancel_requested() -> bool:
+    """Whether Ctrl-C asked the work under way to stop."""

@@ -32,11 +32,16 @@ use feasible::api::{
     AppError, Event, Model as AnyModel, MonteCarloOptions, RunRecord, SimOptions, SystemScenario,
 };
 use feasible::core::controller::ControlError;
+use feasible::core::learned::Hypersurface;
 use feasible::core::qp::{QpError, QpProblem, QpSettings, QpSolver, QpStatus};
 use feasible::learn::feedback::LearnError;
+use feasible::learn::labeller::{Labeller, label_for_training, with_labeller};
 use feasible::learn::model::ModelError;
-use feasible::learn::problem::{request_cancel, reset_cancel};
+use feasible::learn::problem::{cancel_requested, request_cancel, reset_cancel};
 use feasible::systems::{BUILTIN, builtin_names, closest_builtin};
+
+mod cluster;
+use cluster::Source;
 
 // ---------------------------------------------------------------------------
 // Errors
@@ -64,7 +69,7 @@ fn py_err(e: AppError) -> PyErr {
         | AppError::Run(_)
         | AppError::Io(_)
         | AppError::Control(ControlError::Qp(_))
-        | AppError::Learn(LearnError::Svm(_))
+        | AppError::Learn(LearnError::Svm(_) | LearnError::Labeller(_) | LearnError::Probed)
         | AppError::Learn(LearnError::Control(ControlError::Qp(_))) => PyRuntimeError::new_err(msg),
         _ => PyValueError::new_err(msg),
     }
@@ -106,16 +111,20 @@ enum Msg<T> {
     Done(std::thread::Result<T>),
 }
 
-/// The rayon pool of `threads` threads (cached; `None`: the global pool).
+/// The rayon pool of `threads` threads (cached per process; `None`: the global pool).
+///
+/// Cached per process id: a process forked from this one (a
+/// `ProcessPoolExecutor` worker) inherits the cache but not the pools'
+/// threads, and builds its own.
 fn pool_for(threads: Option<u64>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
     let Some(n) = threads else { return Ok(None) };
-    if !(1..=1024).contains(&n) {
-        return Err(value_err(format!("threads must be in 1..=1024, got {n}")));
-    }
-    static POOLS: Mutex<Option<HashMap<u64, Arc<rayon::ThreadPool>>>> = Mutex::new(None);
+    check_threads(n)?;
+    type Pools = HashMap<(u32, u64), Arc<rayon::ThreadPool>>;
+    static POOLS: Mutex<Option<Pools>> = Mutex::new(None);
+    let key = (std::process::id(), n);
     let mut pools = POOLS.lock().unwrap_or_else(|e| e.into_inner());
     let pools = pools.get_or_insert_with(HashMap::new);
-    if let Some(p) = pools.get(&n) {
+    if let Some(p) = pools.get(&key) {
         return Ok(Some(p.clone()));
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -124,8 +133,16 @@ fn pool_for(threads: Option<u64>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
         .build()
         .map_err(|e| PyRuntimeError::new_err(format!("thread pool: {e}")))?;
     let pool = Arc::new(pool);
-    pools.insert(n, pool.clone());
+    pools.insert(key, pool.clone());
     Ok(Some(pool))
+}
+
+/// Rejects a thread count outside `1..=1024`.
+fn check_threads(n: u64) -> PyResult<()> {
+    if !(1..=1024).contains(&n) {
+        return Err(value_err(format!("threads must be in 1..=1024, got {n}")));
+    }
+    Ok(())
 }
 
 /// The `progress` argument: a flag, or anything else (`None`: quiet; a callable).
@@ -293,11 +310,21 @@ where
 // ---------------------------------------------------------------------------
 // numpy in and out
 
-/// `obj` as a C-contiguous float64 array: the array itself when it already is
-/// one (no copy), else numpy's conversion.
+/// Whether numpy says the array's data are aligned (an array that Dask
+/// sends may not be: its buffer starts anywhere in a message).
+fn is_aligned(a: &Bound<'_, PyAny>) -> bool {
+    a.getattr("flags")
+        .and_then(|f| f.getattr("aligned"))
+        .and_then(|v| v.extract::<bool>())
+        .unwrap_or(false)
+}
+
+/// `obj` as an aligned C-contiguous float64 array: the array itself when it
+/// already is one (no copy), else numpy's conversion.
 fn f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
     if let Ok(a) = obj.cast::<PyArrayDyn<f64>>()
         && a.is_c_contiguous()
+        && is_aligned(a.as_any())
     {
         return a
             .try_readonly()
@@ -317,9 +344,12 @@ fn f64_array<'py>(obj: &Bound<'py, PyAny>, what: &str) -> PyResult<PyReadonlyArr
     let np = py.import("numpy")?;
     let kwargs = PyDict::new(py);
     kwargs.set_item("dtype", "float64")?;
-    let converted = np
+    let mut converted = np
         .call_method("ascontiguousarray", (obj,), Some(&kwargs))
         .map_err(|e| value_err(format!("{what}: expected an array of numbers ({e})")))?;
+    if !is_aligned(&converted) {
+        converted = converted.call_method0("copy")?;
+    }
     let a = converted
         .cast_into::<PyArrayDyn<f64>>()
         .map_err(|e| value_err(format!("{what}: {e}")))?;
@@ -422,11 +452,18 @@ fn path_str(p: &std::path::Path) -> String {
 #[pyclass(frozen, module = "feasible")]
 struct Scenario {
     inner: Arc<dyn SystemScenario>,
+    /// Its text: what an executor task sends, for a worker to parse into
+    /// the same scenario.
+    source: Arc<Source>,
 }
 
 impl Scenario {
-    fn wrap(s: Box<dyn SystemScenario>) -> Self {
-        Self { inner: s.into() }
+    fn load(source: Source) -> PyResult<Self> {
+        let inner = source.load().map_err(py_err)?;
+        Ok(Self {
+            inner: inner.into(),
+            source: Arc::new(source),
+        })
     }
 
     /// The model argument: a `Model`, or the path of a model file (loaded
@@ -459,7 +496,7 @@ impl Scenario {
     /// ``robot-regular``, ``robot-irregular``, ``overtaking``, ``acc``).
     #[staticmethod]
     fn builtin(name: &str) -> PyResult<Self> {
-        if !BUILTIN.iter().any(|b| b.name == name) {
+        let Some(b) = BUILTIN.iter().find(|b| b.name == name) else {
             let hint = closest_builtin(name)
                 .map(|n| format!("; did you mean `{n}`?"))
                 .unwrap_or_default();
@@ -467,8 +504,12 @@ impl Scenario {
                 "unknown scenario '{name}': the built-in scenarios are {}{hint}",
                 builtin_names()
             )));
-        }
-        feasible::api::load(name).map(Self::wrap).map_err(py_err)
+        };
+        // What `feasible::api::load(name)` parses, kept as text.
+        Self::load(Source::Toml {
+            text: b.toml.to_owned(),
+            name: b.name.to_owned(),
+        })
     }
 
     /// The scenario in the TOML file at ``path`` (its system from the
@@ -484,18 +525,17 @@ impl Scenario {
                 PyOSError::new_err(format!("{name}: {e}"))
             }
         })?;
-        feasible::api::from_toml(&text, &name)
-            .map(Self::wrap)
-            .map_err(py_err)
+        Self::load(Source::Toml { text, name })
     }
 
     /// The scenario in TOML ``text``; ``name`` names it in error messages.
     #[staticmethod]
     #[pyo3(signature = (text, name = "<string>"))]
     fn from_toml(text: &str, name: &str) -> PyResult<Self> {
-        feasible::api::from_toml(text, name)
-            .map(Self::wrap)
-            .map_err(py_err)
+        Self::load(Source::Toml {
+            text: text.to_owned(),
+            name: name.to_owned(),
+        })
     }
 
     /// The scenario in JSON ``text`` with the fields of its TOML file (what
@@ -503,9 +543,10 @@ impl Scenario {
     #[staticmethod]
     #[pyo3(signature = (text, name = "<json>"))]
     fn from_json(text: &str, name: &str) -> PyResult<Self> {
-        feasible::api::from_json(text, name)
-            .map(Self::wrap)
-            .map_err(py_err)
+        Self::load(Source::Json {
+            text: text.to_owned(),
+            name: name.to_owned(),
+        })
     }
 
     /// The scenario's name.
@@ -594,7 +635,18 @@ impl Scenario {
     /// QP. ``threads`` sizes the rayon pool (default: all cores); the labels do
     /// not depend on it. Returns an ``int8`` array of length ``n``.
     /// Ctrl-C stops the labelling (``KeyboardInterrupt``).
-    #[pyo3(signature = (states, horizon = None, model = None, threads = None))]
+    ///
+    /// With ``executor`` (any object with ``submit(fn, *args)`` returning
+    /// futures with ``result()``: a ``concurrent.futures`` executor, Dask's
+    /// ``client.get_executor()``), the states are split into contiguous
+    /// tasks of ``task_size`` states (default: ``feasible._cluster.task_states(horizon)``,
+    /// 2**19 QP steps: 8,739 states at horizon 60),
+    /// each sent with the scenario's text (and the model file) and labelled
+    /// on a worker by the same code, and merged in order: the labels are the
+    /// same. ``threads`` then sizes each task's pool on its worker (default:
+    /// all its cores). Workers need the same version of ``feasible``.
+    #[pyo3(signature = (states, horizon = None, model = None, threads = None, executor = None, task_size = None))]
+    #[allow(clippy::too_many_arguments)]
     fn label<'py>(
         &self,
         py: Python<'py>,
@@ -602,6 +654,8 @@ impl Scenario {
         horizon: Option<&Bound<'py, PyAny>>,
         model: Option<&Bound<'py, PyAny>>,
         threads: Option<&Bound<'py, PyAny>>,
+        executor: Option<&Bound<'py, PyAny>>,
+        task_size: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i8>>> {
         let horizon = opt_u64(horizon, "horizon")?;
         if let Some(h) = horizon
@@ -612,10 +666,26 @@ impl Scenario {
             )));
         }
         let threads = opt_u64(threads, "threads")?;
+        let task_size = cluster::task_size(task_size, executor.is_some())?;
         let model = self.model_arg(model)?;
         let names = self.names()?;
         let (array, _, _) = states_array(states, "states", &names, false)?;
         let values = slice_of(&array, "states")?;
+        if let Some(executor) = executor {
+            if let Some(n) = threads {
+                check_threads(n)?;
+            }
+            return cluster::label(
+                self,
+                executor,
+                array.as_any(),
+                values,
+                horizon.map(|h| h as usize),
+                model.as_deref(),
+                threads,
+                task_size,
+            );
+        }
         let scenario = self.inner.clone();
         let labels = run_blocking(py, threads, Sink::Quiet, move |_| {
             scenario.label(values, horizon.map(|h| h as usize), model.as_deref())
@@ -637,10 +707,19 @@ impl Scenario {
     /// ``threads`` sizes the rayon pool; the model does not depend on it.
     /// The result equals ``feasible train SCENARIO --seed SEED`` byte for byte
     /// once saved. Ctrl-C stops it (``KeyboardInterrupt``).
+    ///
+    /// With ``executor`` (as for ``label``), every labelling call of the
+    /// feedback loop (rates, top-ups, the final evaluation) is sent to the
+    /// executor in tasks of ``task_size`` states with the surfaces learned so
+    /// far; the sampling and the SVM fits stay here, so the model is the same
+    /// file byte for byte. ``threads`` then also sizes each task's pool on
+    /// its worker. An exception of a task is raised here (``RuntimeError``
+    /// naming the task, the worker's exception as its cause).
     #[pyo3(
-        signature = (features = None, seed = None, progress = ProgressArg::Flag(true), threads = None),
-        text_signature = "($self, features=None, seed=1, progress=True, threads=None)"
+        signature = (features = None, seed = None, progress = ProgressArg::Flag(true), threads = None, executor = None, task_size = None),
+        text_signature = "($self, features=None, seed=1, progress=True, threads=None, executor=None, task_size=None)"
     )]
+    #[allow(clippy::too_many_arguments)]
     fn train<'py>(
         &self,
         py: Python<'py>,
@@ -648,18 +727,38 @@ impl Scenario {
         seed: Option<&Bound<'py, PyAny>>,
         progress: ProgressArg<'py>,
         threads: Option<&Bound<'py, PyAny>>,
+        executor: Option<&Bound<'py, PyAny>>,
+        task_size: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Model> {
         let seed = opt_u64(seed, "seed")?.unwrap_or(1);
         let threads = opt_u64(threads, "threads")?;
+        let task_size = cluster::task_size(task_size, executor.is_some())?;
         let sink = match &progress {
             ProgressArg::Flag(b) => Sink::of(Some(PyBool::new(py, *b).as_any()))?,
             ProgressArg::Other(p) => Sink::of(Some(p))?,
         };
+        let labeller = executor
+            .map(|ex| {
+                cluster::TrainLabeller::new(self, ex, features.clone(), threads, task_size)
+                    .map(Arc::new)
+            })
+            .transpose()?;
         let scenario = self.inner.clone();
+        let shipped = labeller.clone();
         let trained = run_blocking(py, threads, sink, move |report| {
-            scenario
-                .train(features.as_deref(), seed, None, report)
-                .map(|t| t.model)
+            let run = || {
+                scenario
+                    .train(features.as_deref(), seed, None, report)
+                    .map(|t| t.model)
+            };
+            match shipped {
+                Some(l) => with_labeller(l, run),
+                None => run(),
+            }
+        })
+        .map_err(|e| match &labeller {
+            Some(l) => l.error_for(py, e),
+            None => e,
         })?;
         Ok(Model {
             inner: Arc::new(trained),
@@ -1403,6 +1502,8 @@ fn _feasible(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Trajectory>()?;
     m.add_class::<QpResult>()?;
     m.add_function(wrap_pyfunction!(qp_solve, m)?)?;
+    m.add_function(wrap_pyfunction!(cluster::label_task, m)?)?;
+    m.add_function(wrap_pyfunction!(cluster::cancel_requested, m)?)?;
     m.add(
         "BUILTIN",
         PyTuple::new(m.py(), BUILTIN.iter().map(|b| b.name))?,

@@ -1,6 +1,7 @@
 """Shared fixtures: the `feasible` binary of the same checkout, band states, models."""
 
 import os
+import signal
 import subprocess
 from pathlib import Path
 
@@ -83,3 +84,13 @@ def acc_model_file(tmp_path_factory, cli):
     path = tmp_path_factory.mktemp("models") / "acc_cli.json"
     cli("train", "acc", "--seed", 1, "--out", path)
     return path
+
+
+@pytest.fixture
+def sigint_raises():
+    """Python's own SIGINT handler for the test: a job started in the
+    background by a shell inherits SIGINT ignored, and `interrupt_main` then
+    does nothing."""
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)

@@ -27,7 +27,9 @@ def test_docstrings_and_signatures():
               feasible.Model.h, feasible.Model.row, feasible.qp_solve]:
         assert f.__doc__ and len(f.__doc__) > 80, f
         assert f.__text_signature__, f
-    assert feasible.Scenario.label.__text_signature__ == "($self, states, horizon=None, model=None, threads=None)"
+    assert feasible.Scenario.label.__text_signature__ == (
+        "($self, states, horizon=None, model=None, threads=None, executor=None, task_size=None)"
+    )
     assert "seed=1, progress=True" in feasible.Scenario.train.__text_signature__
 
 

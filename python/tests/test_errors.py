@@ -1,7 +1,6 @@
 """Bad input raises a Python exception naming what is wrong; nothing crashes."""
 
 import _thread
-import signal
 import threading
 import time
 
@@ -151,16 +150,6 @@ def test_simulate_arguments(regular):
 def test_qp_errors(args, error, match):
     with pytest.raises(error, match=match):
         feasible.qp_solve(*args)
-
-
-@pytest.fixture
-def sigint_raises():
-    """Python's own SIGINT handler for the test: a job started in the
-    background by a shell inherits SIGINT ignored, and `interrupt_main` then
-    does nothing."""
-    before = signal.signal(signal.SIGINT, signal.default_int_handler)
-    yield
-    signal.signal(signal.SIGINT, before)
 
 
 @pytest.mark.usefixtures("sigint_raises")
