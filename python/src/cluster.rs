@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use feasible::api::{AppError, Model as AnyModel, SystemScenario};
 use feasible::learn::feedback::LearnError;
+use feasible::learn::labeller::Batch;
 
 use super::{
     Hypersurface, Labeller, Scenario, Sink, label_for_training, path_str, py_err, run_blocking,
@@ -230,19 +231,13 @@ impl TrainLabeller {
             .unwrap_or(e)
     }
 
-    fn call(
-        &self,
-        py: Python<'_>,
-        values: &[f64],
-        columns: usize,
-        horizon: usize,
-        surfaces: &[Hypersurface],
-    ) -> PyResult<Vec<i8>> {
+    fn call(&self, py: Python<'_>, batch: Batch<'_>) -> PyResult<Vec<i8>> {
         let text = {
             let mut task = self.task.lock().unwrap_or_else(|p| p.into_inner());
-            task.horizon = Some(horizon);
+            task.horizon = Some(batch.horizon);
             if let Some(t) = task.training.as_mut() {
-                t.surfaces = surfaces
+                t.surfaces = batch
+                    .surfaces
                     .iter()
                     .map(|h| Surface {
                         q_mat: h.q_mat().to_vec(),
@@ -253,13 +248,12 @@ impl TrainLabeller {
             }
             task.text()?
         };
-        let n = values.len() / columns.max(1);
-        let states = vec2(py, values.to_vec(), n, columns)?;
+        let states = vec2(py, batch.values.to_vec(), batch.len(), batch.columns)?;
         let labels = run_task(
             self.executor.bind(py),
             text,
             &states,
-            horizon,
+            batch.horizon,
             self.task_size,
         )?;
         Ok(labels.to_vec()?)
@@ -267,14 +261,8 @@ impl TrainLabeller {
 }
 
 impl Labeller for TrainLabeller {
-    fn label(
-        &self,
-        values: &[f64],
-        columns: usize,
-        horizon: usize,
-        surfaces: &[Hypersurface],
-    ) -> Result<Vec<i8>, LearnError> {
-        Python::attach(|py| self.call(py, values, columns, horizon, surfaces)).map_err(|e| {
+    fn label(&self, batch: Batch<'_>) -> Result<Vec<i8>, LearnError> {
+        Python::attach(|py| self.call(py, batch)).map_err(|e| {
             let message = e.to_string();
             *self.error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
             LearnError::Labeller(message)

@@ -894,6 +894,21 @@ where
     })
 }
 
+/// `learn` with the counts of a test run: three iterations of 1,500 states
+/// (SVM sets of 1,000 and 200), 300 test and generalization states.
+#[cfg(test)]
+pub(crate) fn small_counts(mut learn: LearnSettings) -> LearnSettings {
+    learn.schedule = vec![IterationCounts {
+        rate_samples: 1500,
+        train: 1000,
+        accuracy: 200,
+    }];
+    learn.max_iterations = 3;
+    learn.test_samples = 300;
+    learn.generalization_samples = 300;
+    learn
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -913,15 +928,8 @@ mod tests {
         if let Some(t) = scenario.training.as_mut() {
             t.features = Some(crate::systems::unicycle::RobotFeatures::Bearing);
         }
-        let (setting, mut learn) = training_setup(&scenario).unwrap();
-        learn.schedule = vec![IterationCounts {
-            rate_samples: 1500,
-            train: 1000,
-            accuracy: 200,
-        }];
-        learn.max_iterations = 3;
-        learn.test_samples = 300;
-        learn.generalization_samples = 300;
+        let (setting, learn) = training_setup(&scenario).unwrap();
+        let learn = small_counts(learn);
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)

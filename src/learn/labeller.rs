@@ -1,5 +1,5 @@
 //! Where the feedback loop's labels are computed (`docs/method.md`, section
-//! 8.4): here, on this process's rayon pool ([`label_all`]), or by a
+//! 8.4.6): here, on this process's rayon pool ([`label_all`]), or by a
 //! [`Labeller`] that ships the states elsewhere (the workers of a cluster,
 //! through the Python package's `executor=`).
 //!
@@ -25,20 +25,39 @@ use crate::core::plant::Label;
 use crate::learn::feedback::LearnError;
 use crate::learn::problem::{LearningProblem, check_horizon, label_all};
 
+/// One labelling call of a feedback loop: states, horizon, surfaces.
+#[derive(Clone, Copy, Debug)]
+pub struct Batch<'a> {
+    /// The states, row-major, [`Self::columns`] numbers each (the problem's
+    /// [`LearningProblem::sample_names`]).
+    pub values: &'a [f64],
+    /// Numbers per state.
+    pub columns: usize,
+    /// Label horizon (QPs in a row).
+    pub horizon: usize,
+    /// The learned surfaces, in the QP and in admissibility.
+    pub surfaces: &'a [Hypersurface],
+}
+
+impl Batch<'_> {
+    /// Number of states.
+    pub fn len(&self) -> usize {
+        self.values.len() / self.columns.max(1)
+    }
+
+    /// Whether there is no state.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// Labels the states of a feedback loop somewhere other than this
 /// process's rayon pool. It must return what [`label_all`] gives for the same
 /// states with the same problem (see [`label_for_training`]).
 pub trait Labeller: Send + Sync {
-    /// Labels `values` (row-major, `columns` numbers per state: the problem's
-    /// [`LearningProblem::sample_names`]) at `horizon` with the rows of
-    /// `surfaces` in the QP: `1`, `-1` or `0` per state, in order.
-    fn label(
-        &self,
-        values: &[f64],
-        columns: usize,
-        horizon: usize,
-        surfaces: &[Hypersurface],
-    ) -> Result<Vec<i8>, LearnError>;
+    /// Labels the states of `batch` at its horizon with its surfaces in the
+    /// QP: `1`, `-1` or `0` per state, in order.
+    fn label(&self, batch: Batch<'_>) -> Result<Vec<i8>, LearnError>;
 }
 
 /// Where one training run's labelling calls go: here or to a [`Labeller`].
@@ -78,7 +97,12 @@ impl<'a> Via<'a> {
             .iter()
             .flat_map(|s| problem.sample_values(s))
             .collect();
-        let labels = labeller.label(&values, columns, horizon, surfaces)?;
+        let labels = labeller.label(Batch {
+            values: &values,
+            columns,
+            horizon,
+            surfaces,
+        })?;
         if labels.len() != samples.len() {
             return Err(LearnError::Labeller(format!(
                 "{} labels for {} states",
@@ -247,7 +271,7 @@ pub fn label_for_training<E: From<LearnError>>(
 mod tests {
     use super::*;
     use crate::api::{AppError, SystemScenario, from_toml};
-    use crate::learn::feedback::{IterationCounts, LearnSettings};
+    use crate::learn::feedback::{LearnSettings, small_counts};
     use std::sync::Mutex;
 
     /// A labeller that does what a worker does: parses the scenario from its
@@ -260,20 +284,15 @@ mod tests {
     }
 
     impl Labeller for Reparsing {
-        fn label(
-            &self,
-            values: &[f64],
-            columns: usize,
-            horizon: usize,
-            surfaces: &[Hypersurface],
-        ) -> Result<Vec<i8>, LearnError> {
+        fn label(&self, batch: Batch<'_>) -> Result<Vec<i8>, LearnError> {
             self.calls
                 .lock()
                 .unwrap()
-                .push((values.len() / columns, horizon));
+                .push((batch.len(), batch.horizon));
             let worker = from_toml(&self.text, "robot-irregular")
                 .map_err(|e| LearnError::Labeller(e.to_string()))?;
-            label_for_training(values.to_vec(), horizon, surfaces.to_vec(), || {
+            let (values, surfaces) = (batch.values.to_vec(), batch.surfaces.to_vec());
+            label_for_training(values, batch.horizon, surfaces, || {
                 worker
                     .train(self.features, 0, None, &|_, _, _| {})
                     .map(|_| ())
@@ -283,16 +302,7 @@ mod tests {
     }
 
     fn small(scenario: &dyn SystemScenario) -> LearnSettings {
-        let mut learn = scenario.learn_settings().unwrap();
-        learn.schedule = vec![IterationCounts {
-            rate_samples: 1500,
-            train: 1000,
-            accuracy: 200,
-        }];
-        learn.max_iterations = 3;
-        learn.test_samples = 300;
-        learn.generalization_samples = 300;
-        learn
+        small_counts(scenario.learn_settings().unwrap())
     }
 
     /// A horizon-60 run whose labels all come through a labeller that
@@ -347,21 +357,17 @@ mod tests {
     /// run with an error saying so.
     #[test]
     fn a_bad_labeller_is_an_error() {
-        struct Bad(fn(usize) -> Result<Vec<i8>, LearnError>);
+        /// What a labeller answers for `n` states.
+        type Answer = fn(usize) -> Result<Vec<i8>, LearnError>;
+        struct Bad(Answer);
         impl Labeller for Bad {
-            fn label(
-                &self,
-                values: &[f64],
-                columns: usize,
-                _: usize,
-                _: &[Hypersurface],
-            ) -> Result<Vec<i8>, LearnError> {
-                (self.0)(values.len() / columns)
+            fn label(&self, batch: Batch<'_>) -> Result<Vec<i8>, LearnError> {
+                (self.0)(batch.len())
             }
         }
         let scenario = crate::api::load("robot-regular").unwrap();
         let learn = small(&*scenario);
-        let cases: [(fn(usize) -> Result<Vec<i8>, LearnError>, &str); 3] = [
+        let cases: [(Answer, &str); 3] = [
             (
                 |_| Err(LearnError::Labeller("worker lost".into())),
                 "worker lost",

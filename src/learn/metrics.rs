@@ -81,15 +81,19 @@ pub fn evaluate_via<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    measure(
-        problem,
-        surfaces,
-        settings.test_samples,
-        settings.generalization_samples,
-        settings.test_until_admissible,
-        seed,
-        via,
-    )
+    let counts = TestCounts {
+        test_samples: settings.test_samples,
+        generalization_samples: settings.generalization_samples,
+        until_admissible: settings.test_until_admissible,
+    };
+    measure(problem, surfaces, counts, seed, via)
+}
+
+/// How many states [`evaluate_with`] draws.
+struct TestCounts {
+    test_samples: usize,
+    generalization_samples: usize,
+    until_admissible: bool,
 }
 
 /// In-band rate, generalization and coverage of `surfaces`.
@@ -111,30 +115,30 @@ pub fn evaluate_with<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    measure(
-        problem,
-        surfaces,
+    let counts = TestCounts {
         test_samples,
         generalization_samples,
         until_admissible,
-        seed,
-        Via::LOCAL,
-    )
+    };
+    measure(problem, surfaces, counts, seed, Via::LOCAL)
 }
 
 /// [`evaluate_with`], labelling through `via`.
 fn measure<L, const N: usize, const M: usize>(
     problem: &L,
     surfaces: &[Hypersurface],
-    test_samples: usize,
-    generalization_samples: usize,
-    until_admissible: bool,
+    counts: TestCounts,
     seed: u64,
     via: Via<'_>,
 ) -> Result<Evaluation, LearnError>
 where
     L: LearningProblem<N, M> + ?Sized,
 {
+    let TestCounts {
+        test_samples,
+        generalization_samples,
+        until_admissible,
+    } = counts;
     let count = |labels: &[Label], which: Label| labels.iter().filter(|l| **l == which).count();
     let mut test = Vec::new();
     let mut with = Vec::new();
