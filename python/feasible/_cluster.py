@@ -28,13 +28,13 @@ from . import _feasible
 __all__ = ["check_executor", "label", "label_shard", "task_bounds", "task_states"]
 
 #: QP steps of one task by default (states times horizon, the most steps a
-#: label takes). A task costs about 10 ms of its own on a Dask LocalCluster
-#: (scheduling, sending the task text and the shard, parsing the scenario on
-#: the worker; measured with 1,000 tasks of 20 states), and a robot label
-#: costs about 0.5 µs per QP step on one core: 2**19 steps (8,739 states at
-#: horizon 60, about 0.25 s) keep that cost near 4 %, and 200,000 states make
-#: 23 tasks, a dozen per worker of two, so that the last one to finish holds
-#: up the merge little.
+#: label takes). A task costs about 7 ms of its own on a Dask LocalCluster
+#: (6 ms of CPU in the client's process, with the scheduler: submitting,
+#: sending the task text and the shard, collecting; measured with 1,000
+#: tasks of 20 states), and a robot label about 0.45 µs per QP step on one
+#: core: 2**19 steps (8,739 states at horizon 60, about 0.24 s) keep that
+#: cost near 3 %, and 200,000 states make 23 tasks, about a dozen per worker
+#: of two, so that the last one to finish holds up the merge little.
 TASK_STEPS = 2**19
 #: How often a wait on a future looks for Ctrl-C (seconds).
 POLL_SECONDS = 0.1
