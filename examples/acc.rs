@@ -38,7 +38,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let plain = run(None)?;
     std::fs::write(
         out.join("acc_plain.svg"),
-        acc::figures::acc_run_svg(&s, &plain, false)?,
+        acc::figures::acc_run_svg(&s, &s.record_of(&plain, String::new()), false)?,
     )?;
     match (plain.infeasible_at, plain.steps.last()) {
         (Some(t), Some(step)) => println!(
@@ -69,7 +69,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let with = run(Some(&learned))?;
     std::fs::write(
         out.join("acc_learned.svg"),
-        acc::figures::acc_run_svg(&s, &with, true)?,
+        acc::figures::acc_run_svg(&s, &s.record_of(&with, String::new()), true)?,
     )?;
     println!(
         "with the learned constraint: {} of {} QPs feasible, min b = z - T v {:.3} m, min gap {:.3} m",

@@ -346,12 +346,80 @@ pub struct SimulateReport {
     pub runs: Vec<(String, RunRecord)>,
 }
 
+/// A learned constraint of a Monte-Carlo controller: a model file, or a
+/// model in memory (Python's `Model`).
+#[derive(Clone, Debug)]
+pub enum ModelSource {
+    /// The path of a model file.
+    File(String),
+    /// A loaded or trained model, `name`d in the controller's name.
+    Loaded {
+        /// How the controller's name shows it.
+        name: String,
+        /// The model.
+        model: Model,
+    },
+}
+
+impl ModelSource {
+    /// The command line's `--constraint` values: one controller per value,
+    /// files joined by commas (`a.json,b.json`) for one controller with a
+    /// model per type.
+    pub fn groups(flags: &[String]) -> Result<Vec<Vec<ModelSource>>, AppError> {
+        flags
+            .iter()
+            .map(|flag| {
+                let group: Vec<ModelSource> = flag
+                    .split(',')
+                    .filter(|p| !p.is_empty())
+                    .map(|p| ModelSource::File(p.to_owned()))
+                    .collect();
+                if group.is_empty() {
+                    return Err(AppError::Input(format!(
+                        "--constraint {flag:?}: no model file in it"
+                    )));
+                }
+                Ok(group)
+            })
+            .collect()
+    }
+
+    /// How the controller's name shows it (a file's stem).
+    pub fn name(&self) -> String {
+        match self {
+            ModelSource::File(path) => Path::new(path)
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| path.clone()),
+            ModelSource::Loaded { name, .. } => name.clone(),
+        }
+    }
+
+    /// The model, read from its file if it is one.
+    pub fn model(&self, scenario: &dyn SystemScenario) -> Result<Model, AppError> {
+        match self {
+            ModelSource::File(path) => scenario.load_model(path),
+            ModelSource::Loaded { model, .. } => Ok(model.clone()),
+        }
+    }
+}
+
+impl std::fmt::Display for ModelSource {
+    /// The path of a file, the name of a model in memory.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ModelSource::File(path) => f.write_str(path),
+            ModelSource::Loaded { name, .. } => f.write_str(name),
+        }
+    }
+}
+
 /// Options of [`SystemScenario::montecarlo`] (`feasible montecarlo`).
 #[derive(Clone, Debug)]
 pub struct MonteCarloOptions {
-    /// Model files, one controller per entry; files joined by commas make one
-    /// controller with a model per type. Empty: train each type's default in-process.
-    pub constraints: Vec<String>,
+    /// Learned constraints, one controller per group (a model per obstacle
+    /// type in a group). Empty: train each type's default in-process.
+    pub constraints: Vec<Vec<ModelSource>>,
     /// Episodes exported as scenario files into `out`.
     pub export_episodes: Vec<usize>,
     /// Another scenario whose types the maps mix in.
@@ -407,12 +475,8 @@ impl MonteCarloOptions {
         if self.grid_samples == 0 {
             return bad("--grid-samples must be at least 1".into());
         }
-        if let Some(group) = self
-            .constraints
-            .iter()
-            .find(|g| g.split(',').all(str::is_empty))
-        {
-            return bad(format!("--constraint {group:?}: no model file in it"));
+        if let Some(k) = self.constraints.iter().position(Vec::is_empty) {
+            return bad(format!("constraints: group {k} has no model in it"));
         }
         // Before the controllers are trained and the episodes run.
         if let Some(dir) = &self.out {
@@ -549,13 +613,49 @@ pub trait SystemScenario: Send + Sync + Debug {
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError>;
     /// The runs of `feasible simulate` (every case with `opts.all_cases`),
     /// writing its files into `out` when given (trajectory CSVs,
-    /// `summary.json`, figures, `outcomes.csv`).
+    /// `summary.json`, figures, `outcomes.csv`). By default one
+    /// [`Self::simulate`] run, written by [`Self::write_run`].
     fn simulate_to(
         &self,
         model: Option<&Model>,
         opts: &SimOptions,
         out: Option<&Path>,
-    ) -> Result<SimulateReport, AppError>;
+    ) -> Result<SimulateReport, AppError> {
+        if let Some(out) = out {
+            crate::io::check_output_dir(out)?;
+        }
+        let run = self.simulate(model, opts)?;
+        if let Some(out) = out {
+            self.write_run(model, &run, out)?;
+        }
+        Ok(SimulateReport {
+            warnings: Vec::new(),
+            lines: vec![run.summary.clone()],
+            runs: vec![(String::new(), run)],
+        })
+    }
+    /// Writes the files of one run into the folder `out` (checked by
+    /// [`crate::io::check_output_dir`]): by default `trajectory.csv`,
+    /// `trajectory.svg` when [`Self::run_figure`] draws one, and
+    /// `summary.json` (the run's facts).
+    fn write_run(
+        &self,
+        model: Option<&Model>,
+        run: &RunRecord,
+        out: &Path,
+    ) -> Result<(), AppError> {
+        crate::io::create_dir(out)?;
+        write_file(out, "trajectory.csv", run.csv.as_bytes())?;
+        if let Some(svg) = self.run_figure(run, model.is_some())? {
+            write_file(out, "trajectory.svg", svg.as_bytes())?;
+        }
+        write_file(out, "summary.json", pretty_json(&run.facts)?.as_bytes())
+    }
+    /// The figure of one run (`trajectory.svg`), `learned` when it ran with
+    /// a model; `None` (the default) when the system draws none.
+    fn run_figure(&self, _run: &RunRecord, _learned: bool) -> Result<Option<String>, AppError> {
+        Ok(None)
+    }
     /// Compares controllers on random maps (`feasible montecarlo`).
     fn montecarlo(
         &self,
@@ -650,20 +750,111 @@ pub fn feature_key(key: &str) -> Result<&'static str, String> {
     ))
 }
 
-/// Rejects a horizon of 0.
-pub fn check_horizon(horizon: Option<usize>) -> Result<(), AppError> {
-    if horizon == Some(0) {
-        return Err(AppError::Input("horizon must be at least 1".into()));
+/// The largest sample count per band of `evaluate`.
+pub const MAX_SAMPLES: usize = 10_000_000;
+/// The largest worker-thread count.
+pub const MAX_THREADS: usize = 1024;
+
+/// Rejects a count outside `1..=max`; the message names `what`.
+fn check_count(what: &str, value: usize, max: usize) -> Result<(), AppError> {
+    if (1..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(AppError::Input(format!(
+            "{what} must be in 1..={max}, got {value}"
+        )))
     }
-    Ok(())
 }
 
-/// Rejects a sample count of 0.
+/// Rejects a label horizon outside `1..=`[`crate::learn::problem::MAX_HORIZON`].
+pub fn check_horizon(horizon: Option<usize>) -> Result<(), AppError> {
+    horizon.map_or(Ok(()), |h| {
+        check_count("horizon", h, crate::learn::problem::MAX_HORIZON)
+    })
+}
+
+/// Rejects a sample count outside `1..=`[`MAX_SAMPLES`].
 pub fn check_samples(samples: usize) -> Result<(), AppError> {
-    if samples == 0 {
-        return Err(AppError::Input("samples must be at least 1".into()));
+    check_count("samples", samples, MAX_SAMPLES)
+}
+
+/// Rejects a worker-thread count outside `1..=`[`MAX_THREADS`].
+pub fn check_threads(threads: usize) -> Result<(), AppError> {
+    check_count("threads", threads, MAX_THREADS)
+}
+
+/// A rayon pool of `threads` workers (`None`: one per core), checked.
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, AppError> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        check_threads(n)?;
+        builder = builder.num_threads(n);
     }
-    Ok(())
+    builder
+        .build()
+        .map_err(|e| AppError::Input(format!("cannot start {threads:?} worker threads: {e}")))
+}
+
+/// A command-line parser of a whole number checked by `check`, for
+/// `--horizon`, `--samples` and `--threads` (the message names the flag).
+fn parse_checked(s: &str, check: fn(usize) -> Result<(), AppError>) -> Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a whole number, got `{s}`"))?;
+    check(n).map_err(|e| e.to_string())?;
+    Ok(n)
+}
+
+/// Parses `--horizon` ([`check_horizon`]).
+pub fn parse_horizon(s: &str) -> Result<usize, String> {
+    parse_checked(s, |h| check_horizon(Some(h)))
+}
+
+/// Parses `--samples` ([`check_samples`]).
+pub fn parse_samples(s: &str) -> Result<usize, String> {
+    parse_checked(s, check_samples)
+}
+
+/// Parses `--threads` ([`check_threads`]).
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    parse_checked(s, check_threads)
+}
+
+/// `feasible label`: labels the states of the CSV `text` (named
+/// `source_name` in errors; columns [`SystemScenario::sample_names`]) at
+/// `horizon` with the learned rows of `model`, and returns the CSV
+/// `label` column. With `shard`, every row is read and checked but only
+/// the shard's rows are labelled.
+pub fn label_csv(
+    scenario: &dyn SystemScenario,
+    text: &str,
+    source_name: &str,
+    horizon: usize,
+    model: Option<&Model>,
+    shard: Option<crate::io::Shard>,
+) -> Result<String, AppError> {
+    check_horizon(Some(horizon))?;
+    let names = scenario.sample_names()?;
+    let header: Vec<&str> = names.iter().map(String::as_str).collect();
+    let rows = crate::io::parse_numeric_csv(text, &header, source_name)?;
+    let range = shard.map_or(0..rows.len(), |s| s.range(rows.len()));
+    let values: Vec<f64> = rows[range.clone()].iter().flatten().copied().collect();
+    let labels = scenario
+        .label(&values, Some(horizon), model)
+        .map_err(|e| match shard {
+            Some(s) => AppError::Input(format!(
+                "--shard {s}: data rows {} to {} of the input (its states counted from 0): {e}",
+                range.start + 1,
+                range.end
+            )),
+            None => e,
+        })?;
+    let mut out = String::from("label\n");
+    for l in labels {
+        out.push_str(&format!("{l}\n"));
+    }
+    Ok(out)
 }
 
 /// Checks states before they are labelled: `values` (row-major) make rows

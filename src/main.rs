@@ -8,9 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use feasible::api::{Event, Model, MonteCarloOptions, SimOptions, SystemScenario};
-use feasible::io::{
-    BROKEN_PIPE_EXIT, IoError, Shard, check_output, check_output_dir, parse_numeric_csv,
-};
+use feasible::io::{BROKEN_PIPE_EXIT, IoError, Shard, check_output, check_output_dir};
 use feasible::learn::{format_evaluation, format_table};
 use feasible::report::progress::{EventLog, Reporter};
 use feasible::report::summary::summary_text;
@@ -77,7 +75,7 @@ struct MontecarloArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    #[arg(long, value_parser = feasible::api::parse_threads)]
     threads: Option<usize>,
     /// Gain k of the braking-distance CBF baseline.
     #[arg(long, default_value_t = 1.0)]
@@ -127,7 +125,7 @@ struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
+    #[arg(long, value_parser = feasible::api::parse_threads)]
     threads: Option<usize>,
     /// Also write the training scatter of every iteration (paper Fig. 5) into this folder (robot scenarios).
     #[arg(long)]
@@ -153,7 +151,7 @@ struct EvaluateArgs {
     constraint: String,
     /// In-band test states (robot: admissible ones, drawn in batches of this size
     /// until reached, at most 20 batches) and generalization-band samples.
-    #[arg(long, default_value_t = 25_000)]
+    #[arg(long, default_value_t = 25_000, value_parser = feasible::api::parse_samples)]
     samples: usize,
     /// Seed.
     #[arg(long, default_value_t = 2)]
@@ -194,7 +192,7 @@ struct LabelArgs {
     /// Scenario: robot-regular, robot-irregular, overtaking, acc, or a TOML file.
     scenario: String,
     /// Label horizon N (1 = the QP at the state itself).
-    #[arg(long)]
+    #[arg(long, value_parser = feasible::api::parse_horizon)]
     horizon: usize,
     /// Input CSV (default: standard input).
     #[arg(long)]
@@ -269,9 +267,6 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
 }
 
 fn run_label(args: LabelArgs) -> Result<()> {
-    if args.horizon == 0 || args.horizon > 1_000_000 {
-        bail!("--horizon must be in 1..=1000000, got {}", args.horizon);
-    }
     let scenario = load_scenario(&args.scenario)?;
     let model = load_model(&*scenario, &args.constraint)?;
     let (text, name) = match &args.input {
@@ -287,28 +282,15 @@ fn run_label(args: LabelArgs) -> Result<()> {
             (s, "<stdin>".to_owned())
         }
     };
-    let names = scenario.sample_names()?;
-    let header: Vec<&str> = names.iter().map(String::as_str).collect();
-    let rows = parse_numeric_csv(&text, &header, &name)?;
-    // Every shard reads (and checks) the whole input, and labels its rows.
-    let range = args.shard.map_or(0..rows.len(), |s| s.range(rows.len()));
-    let values: Vec<f64> = rows[range.clone()].iter().flatten().copied().collect();
-    let labels = scenario.label(&values, Some(args.horizon), model.as_ref());
-    let labels = match args.shard {
-        Some(s) => labels.with_context(|| {
-            format!(
-                "--shard {s}: data rows {} to {} of the input (its states counted from 0)",
-                range.start + 1,
-                range.end
-            )
-        })?,
-        None => labels?,
-    };
-    let mut out = String::from("label\n");
-    for l in labels {
-        out.push_str(&format!("{l}\n"));
-    }
-    out!("{out}")?;
+    let csv = feasible::api::label_csv(
+        &*scenario,
+        &text,
+        &name,
+        args.horizon,
+        model.as_ref(),
+        args.shard,
+    )?;
+    out!("{csv}")?;
     Ok(())
 }
 
@@ -317,7 +299,7 @@ fn run_train(args: TrainArgs) -> Result<()> {
     if let Some(dir) = &args.figures {
         check_output_dir(dir)?;
     }
-    let pool = thread_pool(args.threads)?;
+    let pool = feasible::api::thread_pool(args.threads)?;
     let scenario = load_scenario(&args.scenario)?;
     if args.figures.is_some() && !scenario.has_training_figures() {
         bail!(
@@ -351,9 +333,6 @@ fn run_train(args: TrainArgs) -> Result<()> {
 }
 
 fn run_evaluate(args: EvaluateArgs) -> Result<()> {
-    if args.samples == 0 || args.samples > 10_000_000 {
-        bail!("--samples must be in 1..=10000000, got {}", args.samples);
-    }
     let scenario = load_scenario(&args.scenario)?;
     let model = scenario.load_model(&args.constraint)?;
     let e = scenario.evaluate(&model, args.samples, args.seed)?;
@@ -394,7 +373,7 @@ fn run_reproduce(args: ReproduceArgs) -> Result<()> {
 
 fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
     let opts = MonteCarloOptions {
-        constraints: args.constraint,
+        constraints: feasible::api::ModelSource::groups(&args.constraint)?,
         export_episodes: args.export_episode,
         mix: args.mix,
         episodes: args.episodes,
@@ -405,7 +384,7 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
         quiet: args.json,
     };
     opts.validate()?;
-    let pool = thread_pool(args.threads)?;
+    let pool = feasible::api::thread_pool(args.threads)?;
     let scenario = load_scenario(&args.scenario)?;
     let log = EventLog::new(args.json);
     let events = |e: Event<'_>| log.handle(e);
@@ -419,17 +398,6 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
         out!("{}", report.text)?;
     }
     Ok(())
-}
-
-fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
-    if let Some(n @ (0 | 1025..)) = threads {
-        bail!("--threads must be in 1..=1024, got {n}");
-    }
-    let mut b = rayon::ThreadPoolBuilder::new();
-    if let Some(n) = threads {
-        b = b.num_threads(n);
-    }
-    Ok(b.build()?)
 }
 
 fn main() -> ExitCode {

@@ -4,81 +4,15 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::Stdio;
 use std::sync::OnceLock;
+
+#[path = "common/binary.rs"]
+mod binary;
+use binary::{bin, fails, ok, run_in, text, write};
 
 const REGULAR: &str = include_str!("../scenarios/robot-regular.toml");
 const GOOD_SENTINEL: &str = "t,x,y,theta,v,u1,u2,status,active\n0,1,2,3,4,5,6,ok,\n";
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feasible"))
-}
-
-/// Runs the binary in `dir` with `args` and optional standard input.
-fn run_in(dir: &Path, args: &[&str], stdin: Option<&str>) -> Output {
-    let mut cmd = bin();
-    cmd.current_dir(dir)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    cmd.stdin(if stdin.is_some() {
-        Stdio::piped()
-    } else {
-        Stdio::null()
-    });
-    let mut child = cmd.spawn().expect("spawn feasible");
-    if let Some(text) = stdin {
-        // The binary may exit before reading everything (bad flags); ignore a broken pipe.
-        let _ = child
-            .stdin
-            .take()
-            .expect("stdin")
-            .write_all(text.as_bytes());
-    }
-    child.wait_with_output().expect("wait for feasible")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-/// Asserts success and no panic; returns stdout.
-fn ok(out: &Output, what: &str) -> String {
-    let stderr = text(&out.stderr);
-    assert!(
-        out.status.success(),
-        "{what}: expected success, got {:?}\nstderr: {stderr}",
-        out.status
-    );
-    assert!(!stderr.contains("panicked"), "{what}: {stderr}");
-    text(&out.stdout)
-}
-
-/// Asserts failure with every `needles` on stderr and no panic; returns stderr.
-fn fails(out: &Output, needles: &[&str], what: &str) -> String {
-    let stderr = text(&out.stderr);
-    assert!(
-        !out.status.success(),
-        "{what}: expected failure\nstdout: {}",
-        text(&out.stdout)
-    );
-    assert_ne!(
-        out.status.code(),
-        None,
-        "{what}: killed by a signal: {stderr}"
-    );
-    assert!(!stderr.contains("panicked"), "{what}: panicked: {stderr}");
-    for n in needles {
-        assert!(stderr.contains(n), "{what}: stderr lacks `{n}`:\n{stderr}");
-    }
-    stderr
-}
-
-fn write(dir: &Path, name: &str, contents: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, contents).expect("write test file");
-    p
-}
 
 /// The built-in regular scenario with the first `from` replaced by `to`.
 fn mutated(from: &str, to: &str) -> String {

@@ -145,6 +145,26 @@ fn bad_expressions_name_the_field() {
             &["states[3]", "already used"],
         ),
         ("horizon = 30", "horizon = 0", &["training.horizon"]),
+        (
+            "horizon = 30",
+            "horizon = 30\nadmissible = [\"vx +\"]",
+            &["training.admissible[0]", "column"],
+        ),
+        (
+            "horizon = 30",
+            "horizon = 30\nadmissible = [\"vx\", \"ax\"]",
+            &["training.admissible[1]", "ax"],
+        ),
+        (
+            "horizon = 30",
+            "horizon = 30\nadmissible = [\"ln(px - 20)\"]",
+            &["training.admissible[0]", "finite"],
+        ),
+        (
+            "horizon = 30",
+            "horizon = 30\nadmissible = [\"-1 - px^2\"]",
+            &["training.admissible", "some state of the band"],
+        ),
     ];
     for (from, to, needles) in cases {
         assert!(base.contains(from), "{from}");
@@ -189,4 +209,37 @@ fn expr_samples_are_the_states() {
         )
         .unwrap();
     assert_eq!(labels, [0, 1, -1]);
+}
+
+/// `training.admissible`: a state that fails a condition is labelled 0, every
+/// other state as without the condition.
+#[test]
+fn admissibility_conditions_label_zero() {
+    let base = std::fs::read_to_string("scenarios/double_integrator.toml").unwrap();
+    let plain = scenario("scenarios/double_integrator.toml");
+    let text = base.replacen("horizon = 30", "horizon = 30\nadmissible = [\"vx + 1\"]", 1);
+    let with = ExprScenario::from_toml(&text, "di.toml").unwrap();
+    let mut values = Vec::new();
+    for k in 0..400 {
+        let s = k as f64;
+        // A spread of states in the band: vx from -2.5 to 2.5.
+        values.extend([
+            (s * 0.37) % 10.0,
+            (s * 0.53) % 8.0 - 4.0,
+            (s * 0.0125) - 2.5,
+            (s * 0.29) % 5.0 - 2.5,
+        ]);
+    }
+    let a = plain.ops.label(&values, None, &[]).unwrap();
+    let b = with.ops.label(&values, None, &[]).unwrap();
+    let mut failed = 0;
+    for (k, (la, lb)) in a.iter().zip(&b).enumerate() {
+        if values[4 * k + 2] + 1.0 < 0.0 {
+            assert_eq!(*lb, 0, "state {k}");
+            failed += 1;
+        } else {
+            assert_eq!(la, lb, "state {k}");
+        }
+    }
+    assert!(failed > 100 && a.iter().filter(|&&l| l != 0).count() > 100);
 }

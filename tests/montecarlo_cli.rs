@@ -1,9 +1,7 @@
 //! `feasible montecarlo --json`: one JSON object, one entry per controller.
-use std::process::Command;
-
-fn feasible() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feasible"))
-}
+#[path = "common/binary.rs"]
+mod binary;
+use binary::bin as feasible;
 
 #[test]
 fn json_has_one_entry_per_controller() {
@@ -116,13 +114,10 @@ fn bad_arguments_are_errors() {
 
 /// Runs `feasible ARGS`, failing the test on a non-zero exit; returns stdout.
 fn run_ok(args: &[&str]) -> String {
-    let out = feasible().args(args).output().unwrap();
-    assert!(
-        out.status.success(),
-        "{args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    String::from_utf8(out.stdout).unwrap()
+    binary::ok(
+        &feasible().args(args).output().unwrap(),
+        &format!("{args:?}"),
+    )
 }
 
 /// The `plain` rows of episodes.csv: episode -> (infeasible, collision, stalled, arrived, min_clearance).

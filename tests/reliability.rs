@@ -3,14 +3,14 @@
 //! same destination checks on the flag as in the file.
 
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Output, Stdio};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_feasible"))
-}
+#[path = "common/binary.rs"]
+mod binary;
+use binary::{bin, fails_in_library, run_in, text, write};
 
-fn run_in(dir: &Path, args: &[&str]) -> Output {
-    bin().current_dir(dir).args(args).output().unwrap()
+fn run(dir: &Path, args: &[&str]) -> Output {
+    run_in(dir, args, None)
 }
 
 /// Runs with standard output a pipe whose reader is gone.
@@ -27,17 +27,12 @@ fn closed_stdout(dir: &Path, args: &[&str]) -> Output {
 }
 
 fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
+    text(&out.stderr)
 }
 
 /// Fails with status 1, no panic, and every needle in the message.
 fn fails(out: &Output, needles: &[&str]) {
-    let e = stderr(out);
-    assert_eq!(out.status.code(), Some(1), "{e}");
-    assert!(!e.contains("panicked"), "{e}");
-    for n in needles {
-        assert!(e.contains(n), "expected `{n}` in: {e}");
-    }
+    fails_in_library(out, needles, "feasible");
 }
 
 #[test]
@@ -69,19 +64,13 @@ fn closed_stdout_keeps_the_files_and_ends_quietly() {
     fails(&out, &["writing standard output", "No space left"]);
 }
 
-fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 #[test]
 fn out_follows_links_and_refuses_special_files_before_training() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     write(d, "target.json", "{}");
     std::os::unix::fs::symlink("target.json", d.join("link.json")).unwrap();
-    let out = run_in(d, &["train", "robot-regular", "--out", "link.json"]);
+    let out = run(d, &["train", "robot-regular", "--out", "link.json"]);
     assert!(out.status.success(), "{}", stderr(&out));
     assert!(
         std::fs::symlink_metadata(d.join("link.json"))
@@ -94,20 +83,20 @@ fn out_follows_links_and_refuses_special_files_before_training() {
             .unwrap()
             .contains("feasible-model/1")
     );
-    let out = run_in(d, &["train", "robot-regular", "--out", "/dev/full"]);
+    let out = run(d, &["train", "robot-regular", "--out", "/dev/full"]);
     fails(&out, &["/dev/full", "not a regular file"]);
     assert!(
         !stderr(&out).contains("labelling"),
         "checked before training"
     );
-    let out = run_in(d, &["train", "robot-regular", "--out", "nodir/m.json"]);
+    let out = run(d, &["train", "robot-regular", "--out", "nodir/m.json"]);
     fails(&out, &["nodir", "no such folder"]);
     assert!(
         !stderr(&out).contains("labelling"),
         "checked before training"
     );
     write(d, "afile", "x");
-    let out = run_in(
+    let out = run(
         d,
         &[
             "montecarlo",
@@ -130,7 +119,7 @@ fn oversized_inputs_name_the_limit() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     for n in ["18446744073709551615", "1000000000"] {
-        let out = run_in(d, &["montecarlo", "robot-regular", "--episodes", n]);
+        let out = run(d, &["montecarlo", "robot-regular", "--episodes", n]);
         fails(&out, &["episodes", "expected 1 to 1000000"]);
     }
     let acc = std::fs::read_to_string("scenarios/acc.toml")
@@ -138,7 +127,7 @@ fn oversized_inputs_name_the_limit() {
         .replace("horizon = 80", "horizon = 100000000");
     write(d, "acc.toml", &acc);
     fails(
-        &run_in(d, &["simulate", "acc.toml"]),
+        &run(d, &["simulate", "acc.toml"]),
         &["`horizon`", "1 to 1000000"],
     );
     // 10,000 obstacles: the QP holds the sensed ones, so the run goes on.
@@ -155,12 +144,12 @@ fn oversized_inputs_name_the_limit() {
     }
     toml.push_str(tail);
     write(d, "many.toml", &toml);
-    let out = run_in(d, &["simulate", "many.toml", "--out", "many"]);
+    let out = run(d, &["simulate", "many.toml", "--out", "many"]);
     assert!(out.status.success(), "{}", stderr(&out));
     let dup = regular.replace("label = \"B\"", "label = \"A\"");
     write(d, "dup.toml", &dup);
     fails(
-        &run_in(d, &["simulate", "dup.toml"]),
+        &run(d, &["simulate", "dup.toml"]),
         &["obstacles[1].label", "unique"],
     );
 }
@@ -174,7 +163,7 @@ fn destination_flag_is_checked_as_the_file_is() {
         ("1e300,0", &["destination[0]", "at most 1e9"][..]),
         ("0,0", &["`destination`", "arrival_radius"][..]),
     ] {
-        let out = run_in(d, &["simulate", "robot-regular", "--destination", dest]);
+        let out = run(d, &["simulate", "robot-regular", "--destination", dest]);
         fails(&out, needles);
     }
 }
@@ -184,7 +173,7 @@ fn label_names_the_failing_state() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     let p = write(d, "c.csv", "dx,dy,theta,v\n10,0,0,1\n0,0,0,1\n");
-    let out = run_in(
+    let out = run(
         d,
         &[
             "label",
@@ -223,7 +212,7 @@ fn two_reproduce_runs_into_one_folder() {
     while !manifest.exists() && t0.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    let second = run_in(d, &[&args[..], &["--seed", "2"]].concat());
+    let second = run(d, &[&args[..], &["--seed", "2"]].concat());
     fails(&second, &["another run is writing into this folder"]);
     let first = first.wait_with_output().unwrap();
     assert!(first.status.success());
@@ -238,5 +227,5 @@ fn two_reproduce_runs_into_one_folder() {
     }
     // A foreign file: refused, with its name.
     write(&d.join("rep"), "mine.txt", "x");
-    fails(&run_in(d, &args), &["mine.txt", "no earlier run"]);
+    fails(&run(d, &args), &["mine.txt", "no earlier run"]);
 }

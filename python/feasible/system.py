@@ -186,8 +186,9 @@ class System:
                 spec[key] = float(value)
         if training is not None:
             t = dict(training)
-            if "features" in t:
-                t["features"] = [_expr(e, f"training.features[{i}]") for i, e in enumerate(_list(t["features"], "training.features"))]
+            for key in ("features", "admissible"):
+                if key in t:
+                    t[key] = [_expr(e, f"training.{key}[{i}]") for i, e in enumerate(_list(t[key], f"training.{key}"))]
             spec["training"] = t
         if learning is not None:
             spec["learning"] = dict(learning)

@@ -29,7 +29,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList, PyTuple};
 
 use feasible::api::{
-    AppError, Event, Model as AnyModel, MonteCarloOptions, RunRecord, SimOptions, SystemScenario,
+    AppError, Event, Model as AnyModel, ModelSource, MonteCarloOptions, RunRecord, SimOptions, SystemScenario,
 };
 use feasible::core::controller::ControlError;
 use feasible::core::learned::Hypersurface;
@@ -137,12 +137,9 @@ fn pool_for(threads: Option<u64>) -> PyResult<Option<Arc<rayon::ThreadPool>>> {
     Ok(Some(pool))
 }
 
-/// Rejects a thread count outside `1..=1024`.
+/// Rejects a thread count outside `1..=1024` (the library's check).
 fn check_threads(n: u64) -> PyResult<()> {
-    if !(1..=1024).contains(&n) {
-        return Err(value_err(format!("threads must be in 1..=1024, got {n}")));
-    }
-    Ok(())
+    feasible::api::check_threads(usize::try_from(n).unwrap_or(usize::MAX)).map_err(py_err)
 }
 
 /// The `progress` argument: a flag, or anything else (`None`: quiet; a callable).
@@ -658,13 +655,8 @@ impl Scenario {
         task_size: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i8>>> {
         let horizon = opt_u64(horizon, "horizon")?;
-        if let Some(h) = horizon
-            && !(1..=1_000_000).contains(&h)
-        {
-            return Err(value_err(format!(
-                "horizon must be in 1..=1000000, got {h}"
-            )));
-        }
+        feasible::api::check_horizon(horizon.map(|h| usize::try_from(h).unwrap_or(usize::MAX)))
+            .map_err(py_err)?;
         let threads = opt_u64(threads, "threads")?;
         let task_size = cluster::task_size(task_size, executor.is_some())?;
         let model = self.model_arg(model)?;
@@ -782,11 +774,8 @@ impl Scenario {
         threads: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let samples = opt_u64(samples, "samples")?.unwrap_or(25_000);
-        if !(1..=10_000_000).contains(&samples) {
-            return Err(value_err(format!(
-                "samples must be in 1..=10000000, got {samples}"
-            )));
-        }
+        feasible::api::check_samples(usize::try_from(samples).unwrap_or(usize::MAX))
+            .map_err(py_err)?;
         let seed = opt_u64(seed, "seed")?.unwrap_or(2);
         let threads = opt_u64(threads, "threads")?;
         let model = self
@@ -914,23 +903,28 @@ impl Scenario {
     ) -> PyResult<Bound<'py, PyAny>> {
         let mut groups = Vec::new();
         for item in constraints.into_iter().flatten() {
-            let paths: Vec<Bound<'py, PyAny>> = match item.cast::<PyList>() {
+            let members: Vec<Bound<'py, PyAny>> = match item.cast::<PyList>() {
                 Ok(list) => list.iter().collect(),
                 Err(_) => vec![item],
             };
             let mut group = Vec::new();
-            for p in paths {
-                if p.cast::<Model>().is_ok() {
-                    return Err(PyTypeError::new_err(
-                        "constraints: give model file paths (a Model has no file of its own; save it first)",
-                    ));
+            for m in members {
+                if let Ok(model) = m.cast::<Model>() {
+                    let model = model.borrow().inner.clone();
+                    group.push(ModelSource::Loaded {
+                        name: format!("Model of {}", model.scenario()),
+                        model: (*model).clone(),
+                    });
+                    continue;
                 }
-                let path: PathBuf = p.extract().map_err(|_| {
-                    PyTypeError::new_err("constraints must be model file paths or lists of them")
+                let path: PathBuf = m.extract().map_err(|_| {
+                    PyTypeError::new_err(
+                        "constraints must be Models or model file paths, or lists of them",
+                    )
                 })?;
-                group.push(path_str(&path));
+                group.push(ModelSource::File(path_str(&path)));
             }
-            groups.push(group.join(","));
+            groups.push(group);
         }
         let opts = MonteCarloOptions {
             constraints: groups,

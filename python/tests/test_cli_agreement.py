@@ -150,3 +150,20 @@ def test_montecarlo_equals_cli(tmp_path, cli, regular, regular_model_file):
         assert (py_out / name).read_bytes() == (cli_out / name).read_bytes(), name
     with pytest.raises(ValueError, match="not available for system `acc`"):
         feasible.Scenario.builtin("acc").montecarlo(episodes=2)
+
+
+def test_montecarlo_takes_models(regular, regular_model, regular_model_file):
+    """A Model in memory runs the same controller as its file; only the name differs."""
+    kw = dict(episodes=4, seed=5, grid_samples=200)
+    by_file = regular.montecarlo(constraints=[regular_model_file], **kw)["controllers"]
+    by_model = regular.montecarlo(constraints=[regular_model], **kw)["controllers"]
+    assert len(by_file) == len(by_model) >= 3
+    for a, b in zip(by_file, by_model):
+        named = {k: v for k, v in a.items() if k != "name"}
+        assert named == {k: v for k, v in b.items() if k != "name"}
+    learned = [c["name"] for c in by_model if c["name"].startswith("learned")]
+    assert learned and "Model of robot-regular" in learned[0], learned
+    with pytest.raises(TypeError, match="constraints must be Models or model file paths"):
+        regular.montecarlo(constraints=[3], **kw)
+    with pytest.raises(ValueError, match="group 0 has no model"):
+        regular.montecarlo(constraints=[[]], **kw)

@@ -81,6 +81,8 @@ def test_expressions_print_as_sympy_does(di):
         (dict(bounds=([-1, -1], [1])), ["bounds"]),
         (dict(start=[0, 0, 0]), ["start"]),
         (dict(f=["vx", "vy", True, 0]), ["f[2]", "bool"]),
+        (dict(training=dict(band=[[0, 10]] * 4, horizon=30, admissible=["vx +"])),
+         ["training.admissible[0]", "column"]),
     ],
 )
 def test_bad_input_names_the_field(di, change, needles):
@@ -101,3 +103,17 @@ def test_learned_row_makes_the_run_arrive(di):
     assert run.outcome == "arrived" and run.min_clearance >= 0
     h = model.h(band(50, 1), scenario=di.scenario)
     assert h.shape == (50,) and np.isfinite(h).all()
+
+
+def test_admissible_conditions_label_zero(di):
+    """A state failing ``training.admissible`` is labelled 0; others as without it."""
+    spec = dict(di.spec)
+    spec.pop("system")
+    spec["training"] = dict(spec["training"], admissible=[Printed("vx + 1")])
+    with_condition = feasible.System(**spec)
+    states = band(2000, seed=8)
+    plain, got = di.label(states, 30), with_condition.label(states, 30)
+    failing = states[:, 2] + 1 < 0
+    assert failing.sum() > 200
+    assert (got[failing] == 0).all()
+    np.testing.assert_array_equal(got[~failing], plain[~failing])

@@ -8,8 +8,8 @@
 //! seeded stream before labelling.
 
 use std::borrow::Cow;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -69,6 +69,12 @@ pub trait LearningProblem<const N: usize, const M: usize>: Sync {
     fn draw<R: Rng>(&self, rng: &mut R, region: Region) -> Self::Sample;
     /// The situation a sample stands for.
     fn situation(&self, s: &Self::Sample) -> Situation<'_, N, ObstacleOf<Self::Plant, N, M>>;
+    /// The system's own admissibility conditions on a sample, beyond the
+    /// barriers' sets `C_i` and `H >= 0` (a speed range, say): a sample that
+    /// fails them is labelled 0 (not admissible) without a QP. `true` by default.
+    fn admissible(&self, _s: &Self::Sample) -> bool {
+        true
+    }
     /// A text naming everything besides the sample and the horizon that a
     /// label without learned rows depends on (plant settings, obstacles,
     /// goal, the map from sample to situation), so that [`label_all`] can
@@ -119,6 +125,9 @@ pub fn label_one<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
+    if !problem.admissible(sample) {
+        return Ok(Label::NotAdmissible);
+    }
     let s = problem.situation(sample);
     let with: [Option<&Learned<_>>; 1] = [(!learned.surfaces.is_empty()).then_some(learned)];
     let per_obstacle: Vec<Option<&Learned<_>>>;
@@ -351,7 +360,13 @@ where
     pub generalization: [[f64; 2]; N],
     /// Label horizon.
     pub horizon: usize,
+    /// The system's own admissibility conditions
+    /// ([`LearningProblem::admissible`]; `None`: none).
+    pub admissible: Option<SampleCondition<N>>,
 }
+
+/// A condition on a sampled state (`true`: it holds), shared between threads.
+pub type SampleCondition<const N: usize> = Arc<dyn Fn(&[f64; N]) -> bool + Send + Sync>;
 
 impl<P, const N: usize, const M: usize> LearningProblem<N, M> for BoxLearning<P, N, M>
 where
@@ -408,6 +423,9 @@ where
             t: 0.0,
             obstacles: Cow::Borrowed(&self.obstacles),
         }
+    }
+    fn admissible(&self, s: &[f64; N]) -> bool {
+        self.admissible.as_ref().is_none_or(|holds| holds(s))
     }
 }
 

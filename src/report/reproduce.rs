@@ -1297,7 +1297,7 @@ fn run_acc(
             "ACC, plain CBF-CLF-QP: speed v, headway margin b = z − T v and force against time; {}",
             acc_plain_text(&facts, &s)
         ),
-        svg: acc_run_svg(&s, &plain, false)?,
+        svg: acc_run_svg(&s, &s.record_of(&plain, String::new()), false)?,
     });
     figures.push(Figure {
         stem: "acc_learned".into(),
@@ -1306,7 +1306,7 @@ fn run_acc(
             "ACC with the learned feasibility constraint: {}",
             acc_learned_text(&facts)
         ),
-        svg: acc_run_svg(&s, &with, true)?,
+        svg: acc_run_svg(&s, &s.record_of(&with, String::new()), true)?,
     });
     figures.push(Figure {
         stem: "acc_safe_sets".into(),

@@ -3,49 +3,46 @@
 //! set with bounded braking, `z - T v - (v - v0)² / (2 cd g) >= 0`.
 
 use super::{AccFeatures, AccScenario, Headway};
+use feasible::api::RunRecord;
 use feasible::core::barrier::{Hocbf, HocbfError};
 use feasible::core::learned::{FeatureMap, Hypersurface};
-use feasible::core::simulate::Trajectory;
 use feasible::report::plot::{Dash, PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
 
 /// Speed, gap, headway margin and force (in units of `m g`) against time,
 /// with their bounds; a run cut short by an infeasible QP ends in a red cross.
-pub fn acc_run_svg(
-    s: &AccScenario,
-    traj: &Trajectory<2, 1>,
-    learned: bool,
-) -> Result<String, PlotError> {
-    let t: Vec<f64> = traj.steps.iter().map(|st| st.t).collect();
+pub fn acc_run_svg(s: &AccScenario, run: &RunRecord, learned: bool) -> Result<String, PlotError> {
+    // Rows of (t, state, control); the control is NaN on the last row and at an infeasible step.
+    let rows: Vec<(f64, [f64; 2], f64)> = run
+        .t
+        .iter()
+        .zip(run.states.chunks_exact(2))
+        .zip(&run.controls)
+        .map(|((&t, x), &u)| (t, [x[0], x[1]], u))
+        .collect();
+    let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
     // The cross sits on each series' last sample (the force has none at the infeasible step).
     let end = |ts: &[f64]| {
-        traj.infeasible_at
+        run.infeasible_at
             .and(ts.last())
             .map(|&t| (RunEnd::Infeasible, t))
     };
     let series = |label: &str, f: &dyn Fn(&[f64; 2]) -> f64| Series {
         label: label.into(),
         t: t.clone(),
-        y: traj.steps.iter().map(|st| f(&st.state)).collect(),
+        y: rows.iter().map(|r| f(&r.1)).collect(),
         end: end(&t),
         ..Default::default()
     };
-    let with_u: Vec<_> = traj
-        .steps
-        .iter()
-        .filter(|st| st.control.is_some())
-        .collect();
-    let force_t: Vec<f64> = with_u.iter().map(|st| st.t).collect();
+    let with_u: Vec<_> = rows.iter().filter(|r| !r.2.is_nan()).collect();
+    let force_t: Vec<f64> = with_u.iter().map(|r| r.0).collect();
     let force = Series {
         label: "u / (m g)".into(),
         end: end(&force_t),
         t: force_t,
-        y: with_u
-            .iter()
-            .map(|st| st.control.map_or(0.0, |u| u[0] / (s.m * s.g)))
-            .collect(),
+        y: with_u.iter().map(|r| r.2 / (s.m * s.g)).collect(),
         ..Default::default()
     };
-    let ending = match traj.infeasible_at {
+    let ending = match run.infeasible_at {
         Some(at) => format!("QP infeasible at t = {at:.1} s"),
         None => "every QP feasible".into(),
     };

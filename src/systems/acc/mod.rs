@@ -111,6 +111,7 @@ impl AccScenario {
             band: [self.speed, self.gap],
             generalization: [self.speed, self.generalization_gap],
             horizon: self.horizon,
+            admissible: None,
         })
     }
 

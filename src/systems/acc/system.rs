@@ -2,12 +2,9 @@
 //! [`AccScenario`], written against the public API only, as a user's own
 //! system registers (`examples/acc.rs` compiles it outside the crate).
 
-use std::path::Path;
-
 use feasible::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SimulateReport, SystemScenario,
-    TrainedModel, features_of, label_values, no_run_options, pretty_json, rows_of, typed_model,
-    write_file,
+    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel, features_of,
+    label_values, no_run_options, rows_of, typed_model,
 };
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
@@ -118,14 +115,12 @@ impl AccScenario {
         typed_model::<AccType>(model, &self.needed()).map(|_| model)
     }
 
-    /// The run of `model` as a record, with its trajectory.
-    fn record(&self, model: Option<&Model>) -> Result<(Trajectory<2, 1>, RunRecord), AppError> {
-        let (traj, summary) = acc_run(self, model)?;
+    /// The trajectory `traj` with its summary line as a record.
+    pub fn record_of(&self, traj: &Trajectory<2, 1>, summary: String) -> RunRecord {
         let plant = self.plant();
         let csv =
-            feasible::core::simulate::trajectory_csv(&plant.system, &traj, &[], &|_| Vec::new());
-        let record = RunRecord::of(&plant.system, &traj, summary, csv);
-        Ok((traj, record))
+            feasible::core::simulate::trajectory_csv(&plant.system, traj, &[], &|_| Vec::new());
+        RunRecord::of(&plant.system, traj, summary, csv)
     }
 }
 
@@ -209,34 +204,13 @@ impl SystemScenario for AccScenario {
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
         let model = model.map(|m| self.acc_model(m)).transpose()?;
         no_run_options(self, opts)?;
-        Ok(self.record(model)?.1)
+        let (traj, summary) = acc_run(self, model)?;
+        Ok(self.record_of(&traj, summary))
     }
-    fn simulate_to(
-        &self,
-        model: Option<&Model>,
-        opts: &SimOptions,
-        out: Option<&Path>,
-    ) -> Result<SimulateReport, AppError> {
-        if let Some(out) = out {
-            feasible::io::check_output_dir(out)?;
-        }
-        let model = model.map(|m| self.acc_model(m)).transpose()?;
-        no_run_options(self, opts)?;
-        let (traj, run) = self.record(model)?;
-        if let Some(out) = out {
-            feasible::io::create_dir(out)?;
-            write_file(out, "trajectory.csv", run.csv.as_bytes())?;
-            let svg = super::figures::acc_run_svg(self, &traj, model.is_some())
-                .map_err(|e| AppError::Run(e.into()))?;
-            write_file(out, "trajectory.svg", svg.as_bytes())?;
-            let json = pretty_json(&run.facts)?;
-            write_file(out, "summary.json", json.as_bytes())?;
-        }
-        Ok(SimulateReport {
-            warnings: Vec::new(),
-            lines: vec![run.summary.clone()],
-            runs: vec![(String::new(), run)],
-        })
+    fn run_figure(&self, run: &RunRecord, learned: bool) -> Result<Option<String>, AppError> {
+        super::figures::acc_run_svg(self, run, learned)
+            .map(Some)
+            .map_err(|e| AppError::Run(e.into()))
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         self.acc_model(model)?;

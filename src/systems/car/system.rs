@@ -4,9 +4,8 @@
 use std::path::Path;
 
 use crate::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SimulateReport, SystemScenario,
-    TrainedModel, features_of, label_values, no_run_options, pretty_json, rows_of, typed_model,
-    write_file,
+    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel, features_of,
+    label_values, no_run_options, pretty_json, rows_of, typed_model, write_file,
 };
 use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
@@ -161,29 +160,18 @@ impl SystemScenario for DrivingScenario {
             overtaking_csv(s, &traj),
         ))
     }
-    fn simulate_to(
+    fn write_run(
         &self,
         model: Option<&Model>,
-        opts: &SimOptions,
-        out: Option<&Path>,
-    ) -> Result<SimulateReport, AppError> {
-        if let Some(out) = out {
-            crate::io::check_output_dir(out)?;
-        }
-        let run = self.simulate(model, opts)?;
-        if let Some(out) = out {
-            let surfaces = model.map(Model::hypersurfaces);
-            let car = car_with_model(self, model);
-            let report = run_overtaking(&car, surfaces.as_deref(), out)
-                .map_err(|e| AppError::Run(e.into()))?;
-            let json = pretty_json(&report)?;
-            write_file(out, "summary.json", json.as_bytes())?;
-        }
-        Ok(SimulateReport {
-            warnings: Vec::new(),
-            lines: vec![run.summary.clone()],
-            runs: vec![(String::new(), run)],
-        })
+        _run: &RunRecord,
+        out: &Path,
+    ) -> Result<(), AppError> {
+        // The overtaking run writes its own files (trajectory, figures).
+        let surfaces = model.map(Model::hypersurfaces);
+        let car = car_with_model(self, model);
+        let report =
+            run_overtaking(&car, surfaces.as_deref(), out).map_err(|e| AppError::Run(e.into()))?;
+        write_file(out, "summary.json", pretty_json(&report)?.as_bytes())
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         let model = self.car_model(model)?;

@@ -45,7 +45,7 @@ use crate::core::controller::{CbfQpSettings, InputBounds};
 use crate::core::expr::{Binding, Expr, ExprVector, MAX_STACK, Scope};
 use crate::core::learned::MAX_FEATURES;
 use crate::core::system::ControlAffine;
-use crate::learn::problem::BoxLearning;
+use crate::learn::problem::{BoxLearning, LearningProblem, SampleCondition};
 use crate::systems::{Checker, ScenarioError, parse_toml};
 
 use model::{
@@ -179,6 +179,8 @@ pub(crate) struct Training<const N: usize, const M: usize> {
     pub kind_name: String,
     /// The barrier type's index.
     pub kind: usize,
+    /// The admissibility conditions (`training.admissible`), each `>= 0`.
+    pub conditions: Vec<Expr>,
     /// The learning problem (band, generalization, horizon, features, the type's obstacles).
     pub problem: ExprLearning<N, M>,
 }
@@ -752,10 +754,26 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                         ));
                     }
                 }
+                let conditions = t
+                    .admissible
+                    .iter()
+                    .flatten()
+                    .enumerate()
+                    .map(|(i, text)| {
+                        compile(text, &time_scope, &format!("training.admissible[{i}]"), ck)
+                    })
+                    .collect::<Result<Vec<Expr>, _>>()?;
+                let admissible = (!conditions.is_empty()).then(|| {
+                    let conditions = conditions.clone();
+                    // A NaN fails `>= 0`: such a state is not admissible.
+                    Arc::new(move |x: &[f64; N]| conditions.iter().all(|c| c.eval(x, 0.0) >= 0.0))
+                        as SampleCondition<N>
+                });
                 let goal_for_labels = goal.clone();
                 Some(Training {
                     kind_name,
                     kind,
+                    conditions,
                     problem: BoxLearning {
                         plant: plant.clone(),
                         features: features.clone(),
@@ -764,6 +782,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
                         band: std::array::from_fn(|i| t.band[i]),
                         generalization: std::array::from_fn(|i| generalization[i]),
                         horizon: t.horizon,
+                        admissible,
                     },
                 })
             }
@@ -814,6 +833,27 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         let states = self.check_states();
         let sys = &self.plant.system;
         let at = |x: &[f64; N]| format!("{x:?}");
+        if let Some(t) = &self.training {
+            for (i, c) in t.conditions.iter().enumerate() {
+                if let Some(x) = states.iter().find(|x| !c.eval(&x[..], 0.0).is_finite()) {
+                    return Err(ck.invalid(
+                        &format!("training.admissible[{i}]"),
+                        format!("{} at state {}", c.eval(&x[..], 0.0), at(x)),
+                        "a finite value at every sampled state",
+                    ));
+                }
+            }
+            if !t.conditions.is_empty() && !states.iter().any(|x| t.problem.admissible(x)) {
+                return Err(ck.invalid(
+                    "training.admissible",
+                    format!(
+                        "false at each of {} states sampled in the band",
+                        states.len()
+                    ),
+                    "conditions that some state of the band meets",
+                ));
+            }
+        }
         for x in &states {
             let f = sys.drift(x, 0.0);
             if let Some(i) = f.iter().position(|v| !v.is_finite()) {

@@ -128,6 +128,12 @@ pub struct TrainingSpec {
     pub generalization: Option<Vec<[f64; 2]>>,
     /// Label horizon: QPs in a row that must stay feasible.
     pub horizon: usize,
+    /// Admissibility conditions beyond the barriers: expressions of the
+    /// states, the scenario's parameters and `t`, each `>= 0` at a sampled
+    /// state that counts (default: none). A state that fails one is labelled
+    /// 0 (not admissible), like a state inside an obstacle.
+    #[serde(default)]
+    pub admissible: Option<Vec<String>>,
     /// Features `z = φ(x, t)` of the learned row, expressions of the states,
     /// `t`, the scenario's and the type's parameters (default: each state
     /// scaled to `[-1, 1]` over the band).

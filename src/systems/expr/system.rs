@@ -1,12 +1,9 @@
 //! The registry row of expression-defined systems: [`SystemScenario`] for
 //! [`ExprScenario`], forwarding to its compiled [`super::ExprOps`].
 
-use std::path::Path;
-
 use crate::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SimulateReport, SystemScenario,
-    TrainedModel, check_horizon, check_samples, no_run_options, pretty_json, typed_model,
-    write_file,
+    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    check_horizon, check_samples, no_run_options, typed_model,
 };
 use crate::learn::feedback::{LearnSettings, Progress};
 use crate::learn::metrics::Evaluation;
@@ -154,28 +151,8 @@ impl SystemScenario for ExprScenario {
             .transpose()?;
         self.ops.simulate(surfaces.as_deref())
     }
-    fn simulate_to(
-        &self,
-        model: Option<&Model>,
-        opts: &SimOptions,
-        out: Option<&Path>,
-    ) -> Result<SimulateReport, AppError> {
-        if let Some(out) = out {
-            crate::io::check_output_dir(out)?;
-        }
-        let run = self.simulate(model, opts)?;
-        if let Some(out) = out {
-            crate::io::create_dir(out)?;
-            write_file(out, "trajectory.csv", run.csv.as_bytes())?;
-            let svg = self.ops.run_svg(&run, model.is_some())?;
-            write_file(out, "trajectory.svg", svg.as_bytes())?;
-            write_file(out, "summary.json", pretty_json(&run.facts)?.as_bytes())?;
-        }
-        Ok(SimulateReport {
-            warnings: Vec::new(),
-            lines: vec![run.summary.clone()],
-            runs: vec![(String::new(), run)],
-        })
+    fn run_figure(&self, run: &RunRecord, learned: bool) -> Result<Option<String>, AppError> {
+        self.ops.run_svg(run, learned).map(Some)
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         self.model(model)?;

@@ -6,9 +6,9 @@
 use std::path::Path;
 
 use crate::api::{
-    AppError, Event, Events, LearnedRows, Model, MonteCarloOptions, MonteCarloReport, ObstacleInfo,
-    RunRecord, SimOptions, SimulateReport, SystemScenario, TrainedModel, label_values,
-    pretty_json as pretty, typed_model, write_file,
+    AppError, Event, Events, LearnedRows, Model, ModelSource, MonteCarloOptions, MonteCarloReport,
+    ObstacleInfo, RunRecord, SimOptions, SimulateReport, SystemScenario, TrainedModel,
+    label_values, pretty_json as pretty, typed_model, write_file,
 };
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Plant;
@@ -467,40 +467,36 @@ fn closed_loop_keys(a: &Scenario, b: &Scenario) -> Vec<&'static str> {
     keys
 }
 
-/// The controllers of the study from model files: one per group of
-/// comma-joined paths.
+/// The controllers of the study from learned models: one per group.
 fn file_controllers(
     base: &Scenario,
     scenario: &Scenario,
-    groups: &[String],
+    groups: &[Vec<ModelSource>],
     events: Events<'_>,
 ) -> Result<Vec<mc::ControllerSpec>, AppError> {
     let mut controllers = Vec::new();
     for group in groups {
         let mut constraints: Vec<TypeConstraint> = Vec::new();
         let (mut keys, mut stems) = (Vec::new(), Vec::new());
-        for path in group.split(',').filter(|p| !p.is_empty()) {
-            let loaded = SystemScenario::load_model(base, path)?;
+        for source in group {
+            let loaded = source.model(base)?;
             let model = base.robot_model(&loaded)?;
             keys.push(model_features(model).key().to_owned());
-            stems.push(
-                Path::new(path)
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| path.to_owned()),
-            );
+            stems.push(source.name());
             let c = constraint_for(model, scenario)?;
             if constraints.iter().any(|d| d.type_index == c.type_index) {
+                let given: Vec<String> = group.iter().map(ToString::to_string).collect();
                 return Err(AppError::Input(format!(
-                    "--constraint {group}: two models for one obstacle type"
+                    "--constraint {}: two models for one obstacle type",
+                    given.join(",")
                 )));
             }
             constraints.push(c);
         }
         if constraints.is_empty() {
-            return Err(AppError::Input(format!(
-                "--constraint {group:?}: no model file in it"
-            )));
+            return Err(AppError::Input(
+                "--constraint: a group with no model in it".into(),
+            ));
         }
         let controller = mc::ControllerSpec::learned(
             scenario,
