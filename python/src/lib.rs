@@ -37,7 +37,7 @@ use feasible::core::qp::{QpError, QpProblem, QpSettings, QpSolver, QpStatus};
 use feasible::learn::feedback::LearnError;
 use feasible::learn::labeller::{Labeller, label_for_training, with_labeller};
 use feasible::learn::model::ModelError;
-use feasible::learn::problem::{cancel_requested, request_cancel, reset_cancel};
+use feasible::learn::problem::{Region, cancel_requested, request_cancel, reset_cancel};
 use feasible::systems::{BUILTIN, builtin_names, closest_builtin};
 
 mod cluster;
@@ -564,6 +564,38 @@ impl Scenario {
     #[getter]
     fn sample_names(&self) -> PyResult<Vec<String>> {
         self.names()
+    }
+
+    /// ``n`` states drawn as training draws them, from the band
+    /// (``region="band"``) or the generalization band
+    /// (``"generalization"``), seeded: an ``(n, len(sample_names))`` array
+    /// for ``label``.
+    #[pyo3(signature = (n, region = "band", seed = None))]
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        n: &Bound<'py, PyAny>,
+        region: &str,
+        seed: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let n = opt_u64(Some(n), "n")?.unwrap_or(0);
+        feasible::api::check_samples(usize::try_from(n).unwrap_or(usize::MAX)).map_err(py_err)?;
+        let region = match region {
+            "band" => Region::Band,
+            "generalization" => Region::Generalization,
+            other => {
+                return Err(value_err(format!(
+                    "region must be \"band\" or \"generalization\", got {other:?}"
+                )));
+            }
+        };
+        let seed = opt_u64(seed, "seed")?.unwrap_or(0);
+        let cols = self.names()?.len();
+        let scenario = self.inner.clone();
+        let values = py
+            .detach(move || scenario.sample(n as usize, region, seed))
+            .map_err(py_err)?;
+        vec2(py, values, n as usize, cols)
     }
 
     /// What the scenario allows but probably does not mean.

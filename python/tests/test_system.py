@@ -117,3 +117,19 @@ def test_admissible_conditions_label_zero(di):
     assert failing.sum() > 200
     assert (got[failing] == 0).all()
     np.testing.assert_array_equal(got[~failing], plain[~failing])
+
+
+def test_sample_draws_the_band(di):
+    """``Scenario.sample``: seeded draws of the band as training draws them."""
+    x = di.sample(500, seed=3)
+    assert x.shape == (500, 4)
+    np.testing.assert_array_equal(x, di.sample(500, seed=3))
+    assert not np.array_equal(x, di.sample(500, seed=4))
+    lo, hi = np.array([0, -4, -2.5, -2.5]), np.array([10, 4, 2.5, 2.5])
+    assert ((x >= lo) & (x <= hi)).all()
+    assert di.label(x, 30).shape == (500,)
+    assert di.sample(10, region="generalization").shape == (10, 4)
+    with pytest.raises(ValueError, match="region must be"):
+        di.sample(10, region="bnad")
+    with pytest.raises(ValueError, match="samples must be in"):
+        di.sample(0)

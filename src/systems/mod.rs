@@ -36,6 +36,9 @@ pub enum Implied {
     Otherwise,
 }
 
+/// A system's own measurements in `feasible bench` (`quick`: fewer repeats).
+pub type OwnBench = fn(bool) -> Result<Vec<crate::api::Measurement>, AppError>;
+
 /// Parses and checks scenario TOML of one system (text, source name).
 pub type ParseScenario = fn(&str, &str) -> Result<Box<dyn SystemScenario>, AppError>;
 
@@ -71,6 +74,9 @@ pub struct SystemEntry {
     pub feature_key: fn(&str) -> Option<&'static str>,
     /// Its `--features` choices, for the message on an unknown one (`None`: it has none).
     pub features_hint: fn() -> Option<String>,
+    /// Its own measurements in `feasible bench` (`quick`: fewer repeats),
+    /// beside the ones every system gets; `None`: none.
+    pub bench: Option<OwnBench>,
 }
 
 /// The registry: every system kind, in the order messages list them.

@@ -6,11 +6,13 @@ use feasible::api::{
     AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel, features_of,
     label_values, no_run_options, rows_of, typed_model,
 };
+use feasible::api::{FirstQp, first_qps_of, sample_values};
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::feedback::{LearnSettings, Progress, train};
 use feasible::learn::metrics::{Evaluation, evaluate_with};
 use feasible::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
+use feasible::learn::problem::Region;
 use feasible::systems::{Implied, SystemEntry, model_file_features, model_text_system};
 
 use super::{ACC_FEATURES, AccScenario};
@@ -47,6 +49,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     model_features_hint: || format!("acc: {ACC_FEATURES:?}"),
     feature_key: |_| None,
     features_hint: || None,
+    bench: None,
 };
 
 /// Loads an ACC model, with a plain message when the file is another system's.
@@ -211,6 +214,16 @@ impl SystemScenario for AccScenario {
         super::figures::acc_run_svg(self, run, learned)
             .map(Some)
             .map_err(|e| AppError::Run(e.into()))
+    }
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
+        Ok(sample_values(&self.learning()?, n, region, seed))
+    }
+    fn first_qps(
+        &self,
+        values: &[f64],
+        keep: Option<&mut Vec<FirstQp>>,
+    ) -> Result<usize, AppError> {
+        first_qps_of(&self.learning()?, values, keep)
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         self.acc_model(model)?;

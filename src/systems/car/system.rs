@@ -1,6 +1,8 @@
 //! The overtaking car's row of the registry: [`SystemScenario`] for
 //! [`DrivingScenario`] (label, train, evaluate, simulate with its figures).
 
+use crate::api::{FirstQp, first_qps_of, sample_values};
+use crate::learn::problem::Region;
 use std::path::Path;
 
 use crate::api::{
@@ -44,6 +46,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
                 .join(", ")
         ))
     },
+    bench: None,
 };
 
 /// The overtaking scenario with the features of `model` (a car model), so
@@ -172,6 +175,17 @@ impl SystemScenario for DrivingScenario {
         let report =
             run_overtaking(&car, surfaces.as_deref(), out).map_err(|e| AppError::Run(e.into()))?;
         write_file(out, "summary.json", pretty_json(&report)?.as_bytes())
+    }
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
+        let problem = CarLearning::new(&car_with_model(self, None));
+        Ok(sample_values(&problem, n, region, seed))
+    }
+    fn first_qps(
+        &self,
+        values: &[f64],
+        keep: Option<&mut Vec<FirstQp>>,
+    ) -> Result<usize, AppError> {
+        first_qps_of(&CarLearning::new(&car_with_model(self, None)), values, keep)
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         let model = self.car_model(model)?;

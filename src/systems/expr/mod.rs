@@ -24,6 +24,7 @@
 //! appears up to degree 4 or appears at different degrees), gains that do
 //! not match it, and CLFs whose row has no control term.
 
+mod bench;
 mod figures;
 pub mod model;
 mod ops;

@@ -4,6 +4,8 @@
 //! ([`crate::learn::train`], [`crate::learn::metrics::evaluate_with`],
 //! [`crate::core::simulate::simulate`]) on the compiled plant.
 
+use crate::api::{FirstQp, first_qps_of, sample_values};
+use crate::learn::problem::Region;
 use serde::{Deserialize, Serialize};
 
 use crate::api::{AppError, LearnedRows, RunRecord, features_of, label_values, rows_of};
@@ -71,6 +73,11 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
     /// The closed loop from the start, with the rows of `surfaces` at every
     /// obstacle of the trained type.
     fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError>;
+    /// `n` states of `region` from `seed` (rows of the states).
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError>;
+    /// [`crate::api::first_qps_of`] on the learning problem.
+    fn first_qps(&self, values: &[f64], keep: Option<&mut Vec<FirstQp>>)
+    -> Result<usize, AppError>;
     /// Features `z` (n × D) of the states `values`.
     fn features_at(&self, values: &[f64]) -> Result<Vec<f64>, AppError>;
     /// The learned rows of `surfaces` at the states `values`.
@@ -204,6 +211,21 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         Ok(RunRecord::of(&self.plant.system, &traj, summary, csv))
     }
 
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
+        Ok(sample_values(
+            &self.training_or_err()?.problem,
+            n,
+            region,
+            seed,
+        ))
+    }
+    fn first_qps(
+        &self,
+        values: &[f64],
+        keep: Option<&mut Vec<FirstQp>>,
+    ) -> Result<usize, AppError> {
+        first_qps_of(&self.training_or_err()?.problem, values, keep)
+    }
     fn features_at(&self, values: &[f64]) -> Result<Vec<f64>, AppError> {
         let t = self.training_or_err()?;
         Ok(features_of(&t.problem, values))

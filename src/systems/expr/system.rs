@@ -1,6 +1,7 @@
 //! The registry row of expression-defined systems: [`SystemScenario`] for
 //! [`ExprScenario`], forwarding to its compiled [`super::ExprOps`].
 
+use crate::api::FirstQp;
 use crate::api::{
     AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
     check_horizon, check_samples, no_run_options, typed_model,
@@ -8,6 +9,7 @@ use crate::api::{
 use crate::learn::feedback::{LearnSettings, Progress};
 use crate::learn::metrics::Evaluation;
 use crate::learn::model::{ModelError, ModelFile, read_text};
+use crate::learn::problem::Region;
 use crate::systems::{Implied, SystemEntry};
 
 use super::{ExprScenario, ExprType};
@@ -28,6 +30,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     model_features_hint: || "expr: any, with `type.system` = \"expr\"".into(),
     feature_key: |_| None,
     features_hint: || None,
+    bench: Some(super::bench::measurements),
 };
 
 /// Loads an expression-defined model, with a plain message when the file is another system's.
@@ -153,6 +156,16 @@ impl SystemScenario for ExprScenario {
     }
     fn run_figure(&self, run: &RunRecord, learned: bool) -> Result<Option<String>, AppError> {
         self.ops.run_svg(run, learned).map(Some)
+    }
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
+        self.ops.sample(n, region, seed)
+    }
+    fn first_qps(
+        &self,
+        values: &[f64],
+        keep: Option<&mut Vec<FirstQp>>,
+    ) -> Result<usize, AppError> {
+        self.ops.first_qps(values, keep)
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         self.model(model)?;

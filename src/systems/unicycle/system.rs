@@ -3,6 +3,8 @@
 //! `simulate` into a folder (one destination or every case, with
 //! `outcomes.csv` and the figures) and the random-map study (`montecarlo`).
 
+use crate::api::{FirstQp, first_qps_of, sample_values};
+use crate::learn::problem::Region;
 use std::path::Path;
 
 use crate::api::{
@@ -53,6 +55,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
                 .join(", ")
         ))
     },
+    bench: None,
 };
 
 fn err(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> AppError {
@@ -389,6 +392,16 @@ impl SystemScenario for Scenario {
         events: Events<'_>,
     ) -> Result<MonteCarloReport, AppError> {
         montecarlo(self, opts, events)
+    }
+    fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
+        Ok(sample_values(&self.problem(None, None)?.0, n, region, seed))
+    }
+    fn first_qps(
+        &self,
+        values: &[f64],
+        keep: Option<&mut Vec<FirstQp>>,
+    ) -> Result<usize, AppError> {
+        first_qps_of(&self.problem(None, None)?.0, values, keep)
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         let (p, _) = self.problem(Some(self.robot_model(model)?), None)?;
