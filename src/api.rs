@@ -460,8 +460,12 @@ impl MonteCarloOptions {
     /// Checks the numbers, naming the command-line flag.
     pub fn validate(&self) -> Result<(), AppError> {
         let bad = |m: String| Err(AppError::Input(m));
-        crate::systems::unicycle::montecarlo::check_episodes(self.episodes)
-            .map_err(|e| AppError::Input(e.to_string()))?;
+        if !(1..=MAX_EPISODES).contains(&self.episodes) {
+            return bad(format!(
+                "episodes {}: expected 1 to {MAX_EPISODES}",
+                self.episodes
+            ));
+        }
         if !(self.braking_gain.is_finite() && self.braking_gain > 0.0) {
             return bad("--braking-gain must be a positive number".into());
         }
@@ -758,6 +762,9 @@ pub fn feature_key(key: &str) -> Result<&'static str, String> {
     ))
 }
 
+/// The most random episodes of `montecarlo` (each keeps its map and its
+/// outcomes in memory until the summaries are made).
+pub const MAX_EPISODES: usize = 1_000_000;
 /// The largest sample count per band of `evaluate`.
 pub const MAX_SAMPLES: usize = 10_000_000;
 /// The largest worker-thread count.

@@ -549,9 +549,7 @@ pub struct MonteCarloResult {
     pub summaries: Vec<ControllerSummary>,
 }
 
-/// Most episodes of one run: each keeps its map and its outcomes in memory
-/// until the summaries are made.
-pub const MAX_EPISODES: usize = 1_000_000;
+pub use crate::api::MAX_EPISODES;
 
 /// `Ok` for `1..=`[`MAX_EPISODES`] episodes (checked by [`run`]; callers
 /// check before training their controllers).
