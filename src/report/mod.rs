@@ -1,12 +1,16 @@
 //! Figures, the reproduction of the paper and the benchmarks.
 //!
 //! [`plot`] draws SVG figures (no fonts needed); [`reproduce`] runs every
-//! experiment of the paper into one self-contained report; [`bench`](mod@bench)
+//! experiment of the paper into one self-contained report; `bench`
 //! measures the solver, the labeller and training against references;
-//! [`progress`] shows the progress of long work on the command line.
+//! `progress` shows the progress of long work on the command line.
+//! `bench` needs the crate feature `bench`, `progress` the feature `cli`
+//! (both on by default).
 
+#[cfg(feature = "bench")]
 pub mod bench;
 pub mod plot;
+#[cfg(feature = "cli")]
 pub mod progress;
 pub mod reproduce;
 pub mod summary;
