@@ -63,6 +63,12 @@ class Scenario:
     @property
     def training_reference(self) -> Optional[Tuple[Tuple[float, float], Tuple[float, float]]]:
         """Robot: the training reference point (origin of ``dx, dy``) and the labelling destination."""
+    def sample(
+        self, n: int, region: str = "band", seed: Optional[int] = 0
+    ) -> npt.NDArray[np.float64]:
+        """``n`` states drawn as training draws them, from the band (``region="band"``)
+        or the generalization band (``"generalization"``), seeded: an ``(n, k)`` array
+        in the columns :attr:`sample_names`, for :meth:`label`."""
     def load_model(self, path: _Path) -> "Model":
         """The model file at ``path``, checked for this scenario."""
     def label(
@@ -120,7 +126,7 @@ class Scenario:
         With ``out``, writes the files ``feasible simulate --out OUT`` writes."""
     def montecarlo(
         self,
-        constraints: Optional[List[Union[_Path, List[_Path]]]] = None,
+        constraints: Optional[List[Union["Model", _Path, List[Union["Model", _Path]]]]] = None,
         episodes: Optional[int] = 1000,
         seed: Optional[int] = 1,
         mix: Optional[str] = None,
@@ -131,7 +137,9 @@ class Scenario:
         progress: Union[bool, None, Callable[[str, int, int], object]] = False,
         threads: Optional[int] = None,
     ) -> Dict[str, Any]:
-        """The random-map study (``feasible montecarlo``, robot scenarios): returns
+        """The random-map study (``feasible montecarlo``, robot scenarios), one learned
+        controller per entry of ``constraints`` (a ``Model`` or a model file; a list
+        of them for a model per obstacle type): returns
         ``{"controllers": [...], "table": str}``; with ``out`` writes ``episodes.csv``,
         ``montecarlo.svg`` and the ``export_episodes`` as scenario files."""
 
