@@ -1523,3 +1523,70 @@ fn solve_does_not_allocate() {
     assert_eq!(count, 0, "solve allocated {count} times");
     assert!(verdicts[0] > 0 && verdicts[1] > 0 && warm > 0);
 }
+
+/// The first QP of each state's label run, through the registry
+/// (`SystemScenario::first_qps`), on every built-in system and two
+/// expression systems: our verdict and optimal control against Clarabel's.
+#[test]
+fn first_qps_of_every_system_match_clarabel() {
+    use feasible::api::{FirstQp, SystemScenario, from_toml, load};
+    use feasible::learn::problem::Region;
+    let expr = |path: &str| from_toml(&std::fs::read_to_string(path).unwrap(), path).unwrap();
+    let scenarios: Vec<Box<dyn SystemScenario>> = vec![
+        load("robot-regular").unwrap(),
+        load("robot-irregular").unwrap(),
+        load("overtaking").unwrap(),
+        load("acc").unwrap(),
+        expr("scenarios/acc_expr.toml"),
+        expr("scenarios/double_integrator.toml"),
+    ];
+    for sc in &scenarios {
+        let values = sc.sample(300, Region::Band, 21).unwrap();
+        let mut qps: Vec<FirstQp> = Vec::new();
+        let count = sc.first_qps(&values, Some(&mut qps)).unwrap();
+        assert_eq!(count, 300, "{}", sc.name());
+        assert_eq!(sc.first_qps(&values, None).unwrap(), 300);
+        let (mut compared, mut infeasible) = (0, 0);
+        for (k, q) in qps.iter().enumerate() {
+            let p = &q.problem;
+            let (n, m) = (p.diagonal.len(), p.b.len());
+            let inst = Instance {
+                n,
+                m,
+                p: diag_dense(&p.diagonal),
+                p_diag: Some(p.diagonal.clone()),
+                q: p.linear.clone(),
+                a: p.a.clone(),
+                b: p.b.clone(),
+                expect: if q.u.is_some() {
+                    Expect::Feasible
+                } else {
+                    Expect::Infeasible
+                },
+            };
+            let (verdict, x, _, _) = clarabel_solve(&inst);
+            let what = format!("{} state {k}", sc.name());
+            match (&q.u, verdict) {
+                (Some(u), RefVerdict::Feasible) => {
+                    for (j, uj) in u.iter().enumerate() {
+                        assert!(
+                            (uj - x[j]).abs() <= 1e-6 * (1.0 + uj.abs()),
+                            "{what}: u[{j}] = {uj}, Clarabel {}",
+                            x[j]
+                        );
+                    }
+                    compared += 1;
+                }
+                (None, RefVerdict::Infeasible) => infeasible += 1,
+                (_, RefVerdict::Inconclusive | RefVerdict::FeasibleLowAccuracy) => {}
+                (u, v) => panic!("{what}: ours {u:?}, Clarabel {v:?}"),
+            }
+        }
+        // Measured: 221-269 optima compared and 31-79 infeasible verdicts per system.
+        assert!(
+            compared + infeasible >= 280 && compared >= 150 && infeasible >= 20,
+            "{}: {compared} + {infeasible}",
+            sc.name()
+        );
+    }
+}
