@@ -1,0 +1,105 @@
+//! The checks of numbers every path applies alike (command line, Python,
+//! scenario files): counts in range, finite states, thread pools.
+
+use super::*;
+
+/// The most random episodes of `montecarlo` (each keeps its map and its
+/// outcomes in memory until the summaries are made).
+pub const MAX_EPISODES: usize = 1_000_000;
+/// The largest sample count per band of `evaluate`.
+pub const MAX_SAMPLES: usize = 10_000_000;
+/// The largest worker-thread count.
+pub const MAX_THREADS: usize = 1024;
+
+/// Rejects a count outside `1..=max`; the message names `what`.
+fn check_count(what: &str, value: usize, max: usize) -> Result<(), AppError> {
+    if (1..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(AppError::Input(format!(
+            "{what} must be in 1..={max}, got {value}"
+        )))
+    }
+}
+
+/// Rejects a label horizon outside `1..=`[`crate::learn::problem::MAX_HORIZON`].
+pub fn check_horizon(horizon: Option<usize>) -> Result<(), AppError> {
+    horizon.map_or(Ok(()), |h| {
+        check_count("horizon", h, crate::learn::problem::MAX_HORIZON)
+    })
+}
+
+/// Rejects a sample count outside `1..=`[`MAX_SAMPLES`].
+pub fn check_samples(samples: usize) -> Result<(), AppError> {
+    check_count("samples", samples, MAX_SAMPLES)
+}
+
+/// Rejects a worker-thread count outside `1..=`[`MAX_THREADS`].
+pub fn check_threads(threads: usize) -> Result<(), AppError> {
+    check_count("threads", threads, MAX_THREADS)
+}
+
+/// A rayon pool of `threads` workers (`None`: one per core), checked.
+pub fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, AppError> {
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        check_threads(n)?;
+        builder = builder.num_threads(n);
+    }
+    builder
+        .build()
+        .map_err(|e| AppError::Input(format!("cannot start {threads:?} worker threads: {e}")))
+}
+
+/// A command-line parser of a whole number checked by `check`, for
+/// `--horizon`, `--samples` and `--threads` (the message names the flag).
+fn parse_checked(s: &str, check: fn(usize) -> Result<(), AppError>) -> Result<usize, String> {
+    let n: usize = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("expected a whole number, got `{s}`"))?;
+    check(n).map_err(|e| e.to_string())?;
+    Ok(n)
+}
+
+/// Parses `--horizon` ([`check_horizon`]).
+pub fn parse_horizon(s: &str) -> Result<usize, String> {
+    parse_checked(s, |h| check_horizon(Some(h)))
+}
+
+/// Parses `--samples` ([`check_samples`]).
+pub fn parse_samples(s: &str) -> Result<usize, String> {
+    parse_checked(s, check_samples)
+}
+
+/// Parses `--threads` ([`check_threads`]).
+pub fn parse_threads(s: &str) -> Result<usize, String> {
+    parse_checked(s, check_threads)
+}
+
+/// Checks states before they are labelled: `values` (row-major) make rows
+/// of the columns `names`, each a finite number of magnitude at most
+/// [`crate::systems::MAX_MAGNITUDE`]; the error names the state and column.
+pub fn check_states(names: &[String], values: &[f64]) -> Result<(), AppError> {
+    let k = names.len();
+    if !values.len().is_multiple_of(k) {
+        return Err(AppError::Input(format!(
+            "{} numbers do not make rows of {k} ({})",
+            values.len(),
+            names.join(", ")
+        )));
+    }
+    let max = crate::systems::MAX_MAGNITUDE;
+    if let Some(i) = values
+        .iter()
+        .position(|v| !(v.is_finite() && v.abs() <= max))
+    {
+        return Err(AppError::Input(format!(
+            "state {} column `{}` is {:?}: expected a finite number of magnitude at most {max:e}",
+            i / k,
+            names[i % k],
+            values[i]
+        )));
+    }
+    Ok(())
+}
