@@ -38,7 +38,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
     );
     // Progress: the stage number out of the total, the last with the time of each stage.
     let stderr = String::from_utf8_lossy(&status.stderr);
-    let n = feasible::report::reproduce::STAGES;
+    let n = feasible::report::reproduce::stage_count();
     assert!(
         stderr.contains(&format!("[1/{n}] Fig. 4"))
             && stderr.contains(&format!("[{n}/{n}] writing the report")),

@@ -209,14 +209,33 @@ pub fn wilson_upper(count: usize, of: usize, confidence: f64) -> f64 {
     if of == 0 {
         return 1.0;
     }
+    if confidence <= 0.0 {
+        return count as f64 / of as f64;
+    }
+    wilson_score(count, of, standard_normal_quantile(confidence)).1
+}
+
+/// The Wilson score interval of a binomial share `count / of` at the normal
+/// quantile `z` (1.96 for two-sided 95 %), clamped to `[0, 1]`; `(0, 1)`
+/// when nothing was counted.
+pub fn wilson_interval(count: usize, of: usize, z: f64) -> (f64, f64) {
+    if of == 0 {
+        return (0.0, 1.0);
+    }
+    let (lo, hi) = wilson_score(count, of, z);
+    (lo.max(0.0), hi.min(1.0))
+}
+
+/// The Wilson score bounds `(p + z²/2n ∓ z √(p(1-p)/n + z²/4n²)) / (1 + z²/n)`
+/// of `count / of` (`of > 0`), unclamped.
+fn wilson_score(count: usize, of: usize, z: f64) -> (f64, f64) {
     let n = of as f64;
     let p = count as f64 / n;
-    if confidence <= 0.0 {
-        return p;
-    }
-    let z = standard_normal_quantile(confidence);
     let z2 = z * z;
-    (p + z2 / (2.0 * n) + z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt()) / (1.0 + z2 / n)
+    let centre = p + z2 / (2.0 * n);
+    let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt();
+    let scale = 1.0 + z2 / n;
+    ((centre - half) / scale, (centre + half) / scale)
 }
 
 /// The standard normal quantile (Acklam's rational approximation, |error| < 1.2e-9).
@@ -358,5 +377,13 @@ mod tests {
         assert!(up > 0.0015 && up < 0.0017, "{up}");
         assert_eq!(wilson_upper(3, 10, 0.0), 0.3);
         assert!(wilson_upper(0, 100_000, 0.95) < 3e-5);
+        // Two-sided 95 %: 3 of 10 lies in (0.108, 0.603); nothing counted: (0, 1).
+        let (lo, hi) = wilson_interval(3, 10, 1.959_964);
+        assert!(
+            (lo - 0.1078).abs() < 1e-3 && (hi - 0.6032).abs() < 1e-3,
+            "{lo} {hi}"
+        );
+        assert_eq!(wilson_interval(0, 0, 1.96), (0.0, 1.0));
+        assert_eq!(wilson_interval(0, 50, 1.96).0, 0.0);
     }
 }

@@ -19,6 +19,7 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use crate::api::{AppError, Model, SystemScenario};
+use crate::report::reproduce::PaperExperiments;
 
 pub mod acc;
 pub mod car;
@@ -71,6 +72,10 @@ pub struct SystemEntry {
     pub feature_key: fn(&str) -> Option<&'static str>,
     /// Its `--features` choices, for the message on an unknown one (`None`: it has none).
     pub features_hint: fn() -> Option<String>,
+    /// Its experiments of `feasible reproduce` (the paper's tables and
+    /// figures, or an example beside them), run in registry order; `None`:
+    /// it takes no part in the reproduction.
+    pub paper: Option<PaperExperiments>,
 }
 
 /// The registry: every system kind, in the order messages list them.

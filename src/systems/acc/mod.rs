@@ -16,6 +16,7 @@ use feasible::systems::{Checker, ScenarioError, parse_toml};
 use serde::{Deserialize, Serialize};
 
 pub mod figures;
+pub mod paper;
 pub mod system;
 
 /// The scenario file (`scenarios/acc.toml`): vehicle, speeds, headway `T`, gains, boxes.

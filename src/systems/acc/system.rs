@@ -50,6 +50,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     model_features_hint: || format!("acc: {ACC_FEATURES:?}"),
     feature_key: |_| None,
     features_hint: || None,
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 /// Loads an ACC model, with a plain message when the file is another system's.

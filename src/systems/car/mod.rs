@@ -11,9 +11,11 @@
 //!   every choice and measurement).
 //! - [`learning`]: sampled situations, labels, the model file.
 //! - [`run`]: the closed loop, its report and figures.
+//! - [`paper`]: its experiment of `feasible reproduce` (Fig. 8).
 //! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]).
 
 pub mod learning;
+pub mod paper;
 pub mod plant;
 pub mod rows;
 pub mod run;

@@ -45,6 +45,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
                 .join(", ")
         ))
     },
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 /// The overtaking scenario with the features of `model` (a car model), so

@@ -31,6 +31,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     model_features_hint: || "expr: any, with `type.system` = \"expr\"".into(),
     feature_key: |_| None,
     features_hint: || None,
+    paper: None,
 };
 
 /// Loads an expression-defined model, with a plain message when the file is another system's.

@@ -11,7 +11,8 @@
 //!   [`crate::learn::LearningProblem`];
 //! - [`run`]: closed-loop runs of a scenario;
 //! - [`figures`]: maps, controls and training scatters (paper Figs. 4–7);
-//! - [`montecarlo`]: random maps against baseline controllers.
+//! - [`montecarlo`]: random maps against baseline controllers;
+//! - [`paper`]: its experiments of `feasible reproduce` (Tables I–II, Figs. 4–7).
 //! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]):
 //!   `simulate` into a folder, the random-map study.
 
@@ -21,6 +22,7 @@ pub mod figures;
 pub mod learning;
 pub mod model;
 pub mod montecarlo;
+pub mod paper;
 pub mod plant;
 pub mod rows;
 pub mod run;

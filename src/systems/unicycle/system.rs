@@ -53,6 +53,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
                 .join(", ")
         ))
     },
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 fn err(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> AppError {

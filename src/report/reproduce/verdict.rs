@@ -1,0 +1,111 @@
+//! The verdict rules of the report's summary: our 95 % Wilson interval
+//! against the paper's ([`compare_rate`], [`compare_share`]), the large-gap
+//! rules, and how a measured rate reads ([`fmt_rate`], [`measured`]).
+
+use crate::learn::Measured;
+use crate::learn::metrics::wilson_interval;
+use crate::report::plot::thousands;
+
+use super::section::{Block, Claim, Verdict, para};
+
+/// The normal quantile of the two-sided 95 % intervals of the verdicts.
+const Z_95: f64 = 1.959_964;
+
+/// Our `k` of `n` against the paper's `rate` of `paper_n` states, lower
+/// better: better when our interval lies below the paper's, short when above,
+/// reproduced when they overlap (nothing measured: short).
+pub fn compare_rate(rate: f64, paper_n: usize, m: &Measured) -> Verdict {
+    if m.of == 0 {
+        return Verdict::Short;
+    }
+    let (plo, phi) = wilson_interval((rate * paper_n as f64).round() as usize, paper_n, Z_95);
+    let (lo, hi) = wilson_interval(m.count, m.of, Z_95);
+    if hi < plo {
+        Verdict::Better
+    } else if lo > phi {
+        Verdict::Short
+    } else {
+        Verdict::Reproduced
+    }
+}
+
+/// As [`compare_rate`] for a share where higher is better.
+pub fn compare_share(share: f64, paper_n: usize, m: &Measured) -> Verdict {
+    let flipped = Measured::new(m.of - m.count.min(m.of), m.of);
+    compare_rate(1.0 - share, paper_n, &flipped)
+}
+
+/// A large gap from a paper's rate: 10 times it, or at least 0.001 where the paper has 0.
+pub fn rate_gap(paper: f64, ours: f64) -> bool {
+    if paper > 0.0 {
+        ours >= 10.0 * paper
+    } else {
+        ours >= 0.001
+    }
+}
+
+/// A large gap from the paper's `H >= 0` on the whole generalization band: below [`SHARE_GAP`].
+pub fn share_gap(ours: f64) -> bool {
+    ours < SHARE_GAP
+}
+
+/// Below this share of the generalization band with `H >= 0`, the gap is large.
+pub const SHARE_GAP: f64 = 0.99;
+/// Below this share of successful runs where the paper claims all, the gap is large.
+pub const RUNS_GAP: f64 = 0.9;
+
+/// The verdict and gap rules, as the glossary states them.
+pub const VERDICT_RULES: &str = "Rates and shares: our 95 % Wilson interval against the paper's (its rate on its sample count): *better* when ours lies entirely on the better side, *short* when entirely on the worse side, *reproduced* when they overlap. Closed loops: *reproduced* when the claim holds on every run counted (Fig. 7: every QP feasible, no collision, and more than half of the runs arrive, the paper's \"in most cases\"), else *short*. The overtaking iteration count (judged on the paper's features): *reproduced* within 2 of the paper's 6, *better* below, *short* above or never. *ours only*: nothing in the paper to compare with.";
+
+/// A measured rate or share: 4 decimals, or 2 significant digits of its
+/// distance to 0 or 1 when that is below 0.001 (so that 19 of 19,661 does
+/// not print as 0.0010 beside a claim "below 0.001", nor 2 of 143,684 as 0).
+pub fn fmt_rate(v: f64) -> String {
+    let tail = v.min(1.0 - v);
+    if tail > 0.0 && tail < 1e-3 {
+        let decimals = (1.0 - tail.log10().floor()) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.4}")
+    }
+}
+
+/// `36 of 128,834`: the counts behind a measured rate or share.
+pub fn counts(m: &Measured) -> String {
+    format!("{} of {}", thousands(m.count), thousands(m.of))
+}
+
+/// `0.00028 (36 of 128,834)`: a measured rate or share with its counts.
+pub fn measured(m: &Measured) -> String {
+    format!("{} ({})", fmt_rate(m.value), counts(m))
+}
+
+/// The large gaps of the claims pointing at `section`, as a sentence.
+pub fn gap_note(claims: &[Claim], section: &str) -> Option<Block> {
+    let gaps: Vec<String> = claims
+        .iter()
+        .filter(|c| c.section == section && c.large_gap)
+        .map(|c| {
+            format!(
+                "{}: ours {} against the paper's {}",
+                c.claim, c.ours, c.paper
+            )
+        })
+        .collect();
+    (!gaps.is_empty()).then(|| para(format!("⚠ Large gaps from the paper: {}.", gaps.join("; "))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rates_near_zero_or_one_keep_two_significant_digits() {
+        assert_eq!(fmt_rate(0.0), "0.0000");
+        assert_eq!(fmt_rate(1.0), "1.0000");
+        assert_eq!(fmt_rate(0.0043), "0.0043");
+        assert_eq!(fmt_rate(19.0 / 19_661.0), "0.00097");
+        assert_eq!(fmt_rate(2.0 / 143_684.0), "0.000014");
+        assert_eq!(fmt_rate(1.0 - 4e-5), "0.999960");
+    }
+}

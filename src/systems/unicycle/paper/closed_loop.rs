@@ -1,0 +1,404 @@
+//! The closed loops of the paper: destinations a–h on robot-regular
+//! (Fig. 6) and the irregular cases 1 and 2 (Fig. 7, also with the detour
+//! tie-break), every run counted over the sensor seeds, beside Fig. 4.
+
+use std::fmt::Write as _;
+
+use crate::report::plot::Dash;
+use crate::report::reproduce::render::csv_table;
+use crate::report::reproduce::section::{
+    Block, Cell, Claim, Figure, OURS, PaperContext, ReportError, Section, Verdict, fact, heading,
+    para, table,
+};
+use crate::report::reproduce::study::{features_phrase, one_seed, seeds_text, suffix};
+use crate::report::reproduce::verdict::gap_note;
+use crate::systems::unicycle::features::RobotFeatures;
+use crate::systems::unicycle::figures::{
+    ControllerRuns, LabelledRun, comparison_map_svg, controls_svg, runs_map_svg,
+};
+use crate::systems::unicycle::run::{RobotRun, RunSpec, TypeConstraint, simulate};
+use crate::systems::unicycle::scenario::Scenario;
+
+use super::MARKERS;
+use super::fig4::{self, Fig4Facts};
+use super::outcomes::{
+    OUTCOME_HEADER, Outcome, OutcomeCounts, counts_of, counts_table, loop_claim, outcome,
+    outcome_rows, runs_text, summarize,
+};
+
+/// A closed-loop controller: name, features key (`none` for plain), learned rows.
+type Variant<'a> = (&'a str, &'a str, &'a [TypeConstraint]);
+
+/// Runs every case of `scenario` under each variant and sensor seed; returns
+/// the first seed's trajectories per variant.
+fn closed_loop(
+    scenario: &Scenario,
+    variants: &[Variant<'_>],
+    ctx: &PaperContext<'_>,
+    outcomes: &mut Vec<Outcome>,
+) -> Result<Vec<Vec<(String, RobotRun)>>, ReportError> {
+    let mut first = vec![Vec::new(); variants.len()];
+    for (k, &seed) in ctx.options.sensor_seeds.iter().enumerate() {
+        for case in &scenario.cases {
+            let spec = RunSpec {
+                start: scenario.case_start(case),
+                destination: case.destination,
+                seed,
+                relax_bounds: false,
+            };
+            for (v, (name, features, constraints)) in variants.iter().enumerate() {
+                let t = simulate(scenario, constraints, &spec)?;
+                outcomes.push(outcome(scenario, name, features, &case.name, seed, &t));
+                if k == 0 {
+                    first[v].push((case.name.clone(), t));
+                }
+            }
+        }
+    }
+    Ok(first)
+}
+
+fn runs(v: &[(String, RobotRun)]) -> Vec<LabelledRun<'_>> {
+    v.iter()
+        .map(|(l, t)| LabelledRun {
+            label: l.clone(),
+            trajectory: t,
+        })
+        .collect()
+}
+
+/// "5 arrived, 2 infeasible, 1 stalled" for runs of one seed.
+fn run_counts(runs: &[(String, RobotRun)]) -> String {
+    let mut parts = Vec::new();
+    for name in ["arrived", "infeasible", "stalled", "timed_out"] {
+        let n = runs
+            .iter()
+            .filter(|(_, t)| t.outcome().name() == name)
+            .count();
+        if n > 0 {
+            parts.push(format!("{n} {}", name.replace('_', " ")));
+        }
+    }
+    if parts.is_empty() {
+        "no runs".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
+/// The learned rows of one robot scenario: the paper's features and the default ones (key, rows).
+pub(super) struct LearnedRows<'a> {
+    /// Rows learned with the paper's features.
+    pub(super) paper: &'a [TypeConstraint],
+    /// Key of the default features.
+    pub(super) default_key: &'a str,
+    /// Rows learned with them.
+    pub(super) default: &'a [TypeConstraint],
+}
+
+/// Fig. 6: destinations a-h of `regular`, plain and with each learned
+/// constraint, every sensor seed; maps and controls of the first seed.
+pub(super) fn fig6(
+    ctx: &PaperContext<'_>,
+    regular: &Scenario,
+    rows: &LearnedRows<'_>,
+    outcomes: &mut Vec<Outcome>,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figures = Vec::new();
+    ctx.stage(&format!(
+        "Fig. 6 (robot-regular: destinations a-h, sensor seeds {})",
+        seeds_text(&ctx.options.sensor_seeds)
+    ));
+    let regd_name = format!("learned ({})", rows.default_key);
+    let first = closed_loop(
+        regular,
+        &[
+            ("plain", "none", &[]),
+            ("learned", RobotFeatures::Relative.key(), rows.paper),
+            (&regd_name, rows.default_key, rows.default),
+        ],
+        ctx,
+        outcomes,
+    )?;
+    for (runs_of, stem, title) in [
+        (
+            &first[0],
+            "fig6_destinations_plain".to_owned(),
+            "plain CBF-CLF-QP".to_owned(),
+        ),
+        (
+            &first[1],
+            "fig6a_destinations_learned".to_owned(),
+            "learned constraint, the paper's features".to_owned(),
+        ),
+        (
+            &first[2],
+            format!("fig6a_destinations_learned{}", suffix(rows.default_key)),
+            format!(
+                "learned constraint, {} (the default)",
+                features_phrase(rows.default_key)
+            ),
+        ),
+    ] {
+        let counts = run_counts(runs_of);
+        figures.push(Figure {
+            stem: stem.clone(),
+            group: "fig6".into(),
+            caption: format!(
+                "Fig. 6a: destinations a-h, {title}: {counts}. {MARKERS}. {}",
+                one_seed(ctx.options)
+            ),
+            svg: runs_map_svg(
+                regular,
+                &format!("Destinations a-h: {title}"),
+                &runs(runs_of),
+            )?,
+        });
+        figures.push(Figure {
+            stem: format!("{stem}_controls"),
+            group: "fig6".into(),
+            caption: format!(
+                "Fig. 6b-c: u1 and u2 of the eight runs, {title}, each up to its arrival (●), infeasible QP (×) or stall (■; grey after it); dashed: the bounds. {}",
+                one_seed(ctx.options)
+            ),
+            svg: controls_svg(
+                regular,
+                &format!("Controls: {title}"),
+                &runs(runs_of),
+                false,
+            )?,
+        });
+    }
+    Ok(figures)
+}
+
+/// Fig. 7: cases 1 and 2 of `irregular`, plain and with each learned
+/// constraint, and again with the detour tie-break; one map of the first seed.
+pub(super) fn fig7(
+    ctx: &PaperContext<'_>,
+    irregular: &Scenario,
+    rows: &LearnedRows<'_>,
+    outcomes: &mut Vec<Outcome>,
+) -> Result<Figure, ReportError> {
+    ctx.stage("Fig. 7 (robot-irregular: cases 1 and 2, with and without the detour tie-break)");
+    let irrd_name = format!("learned ({})", rows.default_key);
+    let first = closed_loop(
+        irregular,
+        &[
+            ("plain", "none", &[]),
+            ("learned", RobotFeatures::Relative.key(), rows.paper),
+            (&irrd_name, rows.default_key, rows.default),
+        ],
+        ctx,
+        outcomes,
+    )?;
+    // The same runs with the detour tie-break of the heading CLF (off in the
+    // shipped scenario, which is the default controller) at the turning radius
+    // v_max / u1_max, so that its share in the outcome stays visible.
+    let mut irregular_detour = irregular.clone();
+    irregular_detour.closed_loop.detour_clearance =
+        Some(irregular.limits.v_max / irregular.limits.u1_max);
+    let detour = closed_loop(
+        &irregular_detour,
+        &[
+            ("plain, detour", "none", &[]),
+            ("learned, detour", RobotFeatures::Relative.key(), rows.paper),
+        ],
+        ctx,
+        outcomes,
+    )?;
+    let fig7 = [
+        ("plain", &first[0]),
+        ("learned, paper features", &first[1]),
+        (
+            &*format!("learned, {} (default)", features_phrase(rows.default_key)),
+            &first[2],
+        ),
+        ("learned, paper features + detour", &detour[1]),
+    ];
+    let fig7_controllers: Vec<ControllerRuns<'_>> = fig7
+        .iter()
+        .map(|(name, rs)| ControllerRuns {
+            name: (*name).to_owned(),
+            runs: runs(rs),
+        })
+        .collect();
+    let fig7_counts: Vec<String> = fig7
+        .iter()
+        .map(|(name, rs)| format!("{name}: {}", run_counts(rs)))
+        .collect();
+    Ok(Figure {
+        stem: "fig7_irregular_cases".into(),
+        group: "fig7".into(),
+        caption: format!(
+            "Fig. 7: irregular obstacle, cases 1 and 2 (colour: controller; line style: case, 1 {}, 2 {}; start and destination markers carry the case number). {}. The detour tie-break aims the heading CLF past the disks' shadow (docs/method.md, sections 4 and 11.4). {MARKERS}. {}",
+            Dash::ALL[0].name(),
+            Dash::ALL[1].name(),
+            fig7_counts.join("; "),
+            one_seed(ctx.options)
+        ),
+        svg: comparison_map_svg(
+            irregular,
+            "Fig. 7: irregular obstacle, cases 1 and 2",
+            &fig7_controllers,
+        )?,
+    })
+}
+
+/// The claims of Figs. 6 and 7: each learned controller's runs against the
+/// paper's claim (the paper's features judged, ours beside).
+fn loop_claims(l: &ClosedLoop, counts: &[OutcomeCounts], seeds: usize) -> Vec<Claim> {
+    let seeds_word = if seeds == 1 {
+        "sensor seed"
+    } else {
+        "sensor seeds"
+    };
+    let (reg_default, irr_default) = (&l.regular_default, &l.irregular_default);
+    let regular = [
+        (
+            "learned".to_owned(),
+            false,
+            "the paper's features".to_owned(),
+        ),
+        (
+            format!("learned ({reg_default})"),
+            true,
+            format!("{reg_default} features, our default"),
+        ),
+    ];
+    let irregular = [
+        (
+            "learned".to_owned(),
+            false,
+            "learned constraint, the paper's features".to_owned(),
+        ),
+        (
+            format!("learned ({irr_default})"),
+            true,
+            format!("learned constraint, {irr_default} features (our default)"),
+        ),
+        (
+            "learned, detour".to_owned(),
+            true,
+            "learned constraint (paper features) with the detour tie-break".to_owned(),
+        ),
+        (
+            "plain, detour".to_owned(),
+            true,
+            "plain QP with the detour tie-break, no learned rows".to_owned(),
+        ),
+    ];
+    let mut out = Vec::new();
+    for (scenario, source, controllers) in [
+        ("robot-regular", "Fig. 6", &regular[..]),
+        ("robot-irregular", "Fig. 7", &irregular[..]),
+    ] {
+        for (controller, addition, what) in controllers {
+            let Some(c) = counts_of(counts, scenario, controller) else {
+                continue;
+            };
+            let (_, v, gap) = loop_claim(c).unwrap_or(("", Verdict::Short, true));
+            let (claim, paper, runs) = if scenario == "robot-regular" {
+                (
+                    format!(
+                        "learned constraint ({what}): all 8 destinations feasible, clear and reached"
+                    ),
+                    "all 8 feasible and reached",
+                    format!(
+                        "{} destinations × {seeds} {seeds_word}",
+                        c.runs / seeds.max(1)
+                    ),
+                )
+            } else {
+                (
+                    format!(
+                        "irregular cases 1 and 2, {what}: every QP feasible, trap avoided, destination reached in most cases"
+                    ),
+                    "feasible, trap avoided, reached in most cases",
+                    format!("2 cases × {seeds} {seeds_word}"),
+                )
+            };
+            out.push(Claim::new(
+                if *addition { OURS } else { source },
+                "closed-loop",
+                claim,
+                paper.into(),
+                runs_text(c, &runs),
+                Some(v),
+                gap,
+            ));
+        }
+    }
+    out
+}
+
+/// The closed-loop part of the reproduction: Fig. 4 and every run of Figs. 6 and 7.
+pub(super) struct ClosedLoop {
+    /// Fig. 4.
+    pub(super) fig4: Fig4Facts,
+    /// Every run of Figs. 6 and 7.
+    pub(super) outcomes: Vec<Outcome>,
+    /// Figs. 4, 6 and 7.
+    pub(super) figures: Vec<Figure>,
+    /// Key of the default features on robot-regular.
+    pub(super) regular_default: String,
+    /// Key of the default features on robot-irregular.
+    pub(super) irregular_default: String,
+}
+
+/// The closed-loop section: claims of Figs. 4, 6, 7, the run counts against
+/// the paper's outcome, every run (also as `closed_loop.csv`).
+pub(super) fn section(ctx: &PaperContext<'_>, l: ClosedLoop) -> Result<Section, ReportError> {
+    let opts = ctx.options;
+    let counts = summarize(&l.outcomes);
+    let mut claims = fig4::claims(&l.fig4).to_vec();
+    claims.extend(loop_claims(&l, &counts, opts.sensor_seeds.len()));
+    let mut blocks = vec![
+        heading(2, "closed-loop", "Closed loop: Figs. 4, 6 and 7"),
+        fig4::paragraph(&l.fig4, ctx.first_sensor_seed()),
+        para(format!(
+            "Destinations a-h (robot-regular) and cases 1-2 (robot-irregular), each with sensor seeds {}; the paper's outcome beside ours, ⚠ where ours falls far short of it.",
+            seeds_text(&opts.sensor_seeds)
+        )),
+        counts_table(&counts),
+    ];
+    blocks.extend(gap_note(&claims, "closed-loop"));
+    let rows = outcome_rows(&l.outcomes);
+    blocks.push(Block::Details(
+        "every run".into(),
+        vec![table(
+            &OUTCOME_HEADER,
+            rows.iter()
+                .map(|row| row.iter().map(|c| Cell::from(c.as_str())).collect())
+                .collect(),
+        )],
+    ));
+    let mut summary = String::new();
+    for c in &counts {
+        let _ = writeln!(
+            summary,
+            "{} {}: {}/{} runs feasible, clear and arrived; {} with an infeasible QP",
+            c.scenario, c.controller, c.succeeded, c.runs, c.infeasible
+        );
+    }
+    Ok(Section {
+        facts: vec![fact("outcomes", &l.outcomes)?, fact("fig4", &l.fig4)?],
+        claims,
+        contents: vec![("closed-loop".into(), "Closed loop: Figs. 4, 6, 7".into())],
+        blocks,
+        figures: l.figures,
+        // Fig. 5's scatters are the tables section's; the groups list here in the paper's order.
+        figure_groups: [
+            ("fig4", "Fig. 4: the plain QP and relaxed bounds"),
+            ("fig5", "Fig. 5: training samples and the learned H = 0"),
+            ("fig6", "Fig. 6: destinations a-h"),
+            ("fig7", "Fig. 7: the irregular obstacle"),
+        ]
+        .map(|(g, t)| (g.to_owned(), t.to_owned()))
+        .to_vec(),
+        files: vec![("closed_loop.csv".into(), csv_table(&OUTCOME_HEADER, &rows))],
+        file_names: vec!["`closed_loop.csv`".into()],
+        summary,
+        ..Section::default()
+    })
+}
