@@ -127,13 +127,7 @@ fn own_glossary() -> Vec<GlossaryEntry> {
         (270, "reproduced / better / short", VERDICT_RULES.into()),
         (280, "⚠ large gap", format!("a rate at least 10 times the paper's (or at least 0.001 where the paper has 0), H >= 0 on less than {SHARE_GAP} of the generalization band where the paper has all of it, fewer than {:.0} % of the runs succeeding where the paper claims all, or a failed qualitative claim", RUNS_GAP * 100.0)),
     ];
-    rows.into_iter()
-        .map(|(rank, term, meaning)| GlossaryEntry {
-            rank,
-            term: term.to_owned(),
-            meaning,
-        })
-        .collect()
+    GlossaryEntry::rows(rows)
 }
 
 /// Items of equal rank merged into one (the first one's key, the texts

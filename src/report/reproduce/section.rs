@@ -250,6 +250,19 @@ pub struct GlossaryEntry {
     pub meaning: String,
 }
 
+impl GlossaryEntry {
+    /// Rows from `(rank, term, meaning)`.
+    pub fn rows<'a>(rows: impl IntoIterator<Item = (u16, &'a str, String)>) -> Vec<Self> {
+        rows.into_iter()
+            .map(|(rank, term, meaning)| Self {
+                rank,
+                term: term.to_owned(),
+                meaning,
+            })
+            .collect()
+    }
+}
+
 /// One item of the report's settings list. Items sort by `rank` (the
 /// report's own are 10, 20 and 60); items of equal rank are one item, their
 /// texts concatenated in registry order.

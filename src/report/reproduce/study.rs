@@ -265,21 +265,9 @@ pub fn comparison_block(study: &Study, paper: &PaperTable) -> Block {
             l.into(),
         ]);
     }
-    table(
-        &[
-            "iter.",
-            "rate (paper)",
-            "rate (ours)",
-            "infeasible of admissible (ours)",
-            "accuracy (paper)",
-            "accuracy (ours)",
-            "train (paper)",
-            "train (ours)",
-            "test (paper)",
-            "test (ours)",
-        ],
-        out,
-    )
+    let mut header = TABLE_HEADER.to_vec();
+    header.insert(3, "infeasible of admissible (ours)");
+    table(&header, out)
 }
 
 /// A study's iteration table, ours only (no paper table to stand beside).

@@ -507,18 +507,11 @@ fn section(
 
 /// The overtaking rows of the glossary (ranks between the report's own, see [`GlossaryEntry`]).
 fn glossary(default: &Study) -> Vec<GlossaryEntry> {
-    [
+    GlossaryEntry::rows([
         (160, "min edge margin / passed / overtook", "overtaking: the smallest distance of the ego's centre band to the road edges (>= 0: on the road); leading the other car by the pass margin at t_f; overtook = every QP feasible, clear, on the road, passed and back to the desired speed (docs/method.md, section 9)".to_owned()),
         (170, "relaxed steps / relaxed on conflict", "overtaking: steps with a learned row relaxed because H < 0 (docs/method.md, section 8.7), and steps whose learned rows were relaxed because they made the QP infeasible (section 8.9)".to_owned()),
         (190, "features", format!(". Overtaking: {}, `relative` the paper's; *our default* is the scenario's `training.features` ({})",
             keys(CarFeatures::ALL.iter().map(|f| f.key())),
             default.features)),
-    ]
-    .into_iter()
-    .map(|(rank, term, meaning)| GlossaryEntry {
-        rank,
-        term: term.to_owned(),
-        meaning,
-    })
-    .collect()
+    ])
 }

@@ -141,13 +141,7 @@ fn glossary(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<Gloss
         (250, "sensor seed", "seed of the sensor's noise; the closed-loop tables count every seed, the figures show the first".into()),
         (260, "detour", "the optional tie-break of the heading CLF (`[closed_loop] detour_clearance`, here v_max / u1_max = 10 m): when a near disk hides the destination, aim past the disks' shadow (docs/method.md, sections 4 and 11.4); off in the shipped scenarios".into()),
     ];
-    rows.into_iter()
-        .map(|(rank, term, meaning)| GlossaryEntry {
-            rank,
-            term: term.to_owned(),
-            meaning,
-        })
-        .collect()
+    GlossaryEntry::rows(rows)
 }
 
 /// The robot's items of the settings list (ranks 30-50, see [`SettingsItem`]).

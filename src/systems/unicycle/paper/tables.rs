@@ -248,47 +248,52 @@ fn table_claims(t: &TableOf<'_>) -> [Claim; 3] {
         String::new()
     };
     let source = if t.default { OURS } else { table };
-    [
+    // (what, the paper's figure, its count, ours, the paper's states, a share: higher is better)
+    let rows = [
+        (
+            "in-band test rate",
+            paper.test.0,
+            paper.test.1,
+            &e.in_band_rate,
+            paper.test_states,
+            false,
+        ),
+        (
+            "generalization rate",
+            paper.generalization.0,
+            paper.generalization.2,
+            &e.generalization_rate,
+            paper.generalization_states,
+            false,
+        ),
+        (
+            "H >= 0 on the generalization band",
+            paper.generalization.1,
+            paper.generalization.2,
+            &e.generalization_h_nonnegative,
+            paper.generalization_states,
+            true,
+        ),
+    ];
+    rows.map(|(what, figure, count, ours, states, share)| {
         Claim::new(
             source,
             id,
-            format!("{table}{with}: in-band test rate"),
-            format!("{:.4} ({})", paper.test.0, paper.test.1),
-            measured(&e.in_band_rate),
-            Some(compare_rate(
-                paper.test.0,
-                paper.test_states,
-                &e.in_band_rate,
-            )),
-            rate_gap(paper.test.0, e.in_band_rate.value),
-        ),
-        Claim::new(
-            source,
-            id,
-            format!("{table}{with}: generalization rate"),
-            format!("{:.4} ({})", paper.generalization.0, paper.generalization.2),
-            measured(&e.generalization_rate),
-            Some(compare_rate(
-                paper.generalization.0,
-                paper.generalization_states,
-                &e.generalization_rate,
-            )),
-            rate_gap(paper.generalization.0, e.generalization_rate.value),
-        ),
-        Claim::new(
-            source,
-            id,
-            format!("{table}{with}: H >= 0 on the generalization band"),
-            format!("{:.4} ({})", paper.generalization.1, paper.generalization.2),
-            measured(&e.generalization_h_nonnegative),
-            Some(compare_share(
-                paper.generalization.1,
-                paper.generalization_states,
-                &e.generalization_h_nonnegative,
-            )),
-            share_gap(e.generalization_h_nonnegative.value),
-        ),
-    ]
+            format!("{table}{with}: {what}"),
+            format!("{figure:.4} ({count})"),
+            measured(ours),
+            Some(if share {
+                compare_share(figure, states, ours)
+            } else {
+                compare_rate(figure, states, ours)
+            }),
+            if share {
+                share_gap(ours.value)
+            } else {
+                rate_gap(figure, ours.value)
+            },
+        )
+    })
 }
 
 /// The features as the model files name them: `z = (dx, dy, theta, v)`.
