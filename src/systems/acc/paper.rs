@@ -5,7 +5,9 @@
 //! (`examples/acc.rs` compiles it outside the crate). The registry row's
 //! `paper` field is [`EXPERIMENTS`].
 
+use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
+use feasible::core::simulate::Trajectory;
 use feasible::learn::model::{ModelMeta, model_file};
 use feasible::report::plot::thousands;
 use feasible::report::reproduce::section::{
@@ -138,36 +140,50 @@ fn run_acc(ctx: &PaperContext<'_>, figures: &mut Vec<Figure>) -> Result<AccFacts
         safe_sets,
         grid,
     };
-    figures.push(Figure {
-        stem: "acc_plain".into(),
-        group: "acc".into(),
-        caption: format!(
-            "ACC, plain CBF-CLF-QP: speed v, headway margin b = z − T v and force against time; {}",
-            acc_plain_text(&facts, &s)
-        ),
-        svg: acc_run_svg(&s, &s.record_of(&plain, String::new()), false)?,
-    });
-    figures.push(Figure {
-        stem: "acc_learned".into(),
-        group: "acc".into(),
-        caption: format!(
-            "ACC with the learned feasibility constraint: {}",
-            acc_learned_text(&facts)
-        ),
-        svg: acc_run_svg(&s, &s.record_of(&with, String::new()), true)?,
-    });
-    figures.push(Figure {
-        stem: "acc_safe_sets".into(),
-        group: "acc".into(),
-        caption: format!(
-            "ACC: the smallest admitted gap at each speed: the learned set (b >= 0 and every H >= 0), Ames et al.'s closed-form safe set with bounded braking, and b = 0. {}",
-            acc_sets_text(&facts)
-        ),
-        svg: safe_set_svg(&s, &learned.surfaces)?,
-    });
+    figures.extend(acc_figures(&s, &facts, &plain, &with, &learned.surfaces)?);
     Ok(facts)
 }
 
+/// The plain run, the learned run and the two safe sets.
+fn acc_figures(
+    s: &AccScenario,
+    facts: &AccFacts,
+    plain: &Trajectory<2, 1>,
+    with: &Trajectory<2, 1>,
+    surfaces: &[Hypersurface],
+) -> Result<Vec<Figure>, ReportError> {
+    Ok(vec![
+        Figure {
+            stem: "acc_plain".into(),
+            group: "acc".into(),
+            caption: format!(
+                "ACC, plain CBF-CLF-QP: speed v, headway margin b = z − T v and force against time; {}",
+                acc_plain_text(facts, s)
+            ),
+            svg: acc_run_svg(s, &s.record_of(plain, String::new()), false)?,
+        },
+        Figure {
+            stem: "acc_learned".into(),
+            group: "acc".into(),
+            caption: format!(
+                "ACC with the learned feasibility constraint: {}",
+                acc_learned_text(facts)
+            ),
+            svg: acc_run_svg(s, &s.record_of(with, String::new()), true)?,
+        },
+        Figure {
+            stem: "acc_safe_sets".into(),
+            group: "acc".into(),
+            caption: format!(
+                "ACC: the smallest admitted gap at each speed: the learned set (b >= 0 and every H >= 0), Ames et al.'s closed-form safe set with bounded braking, and b = 0. {}",
+                acc_sets_text(facts)
+            ),
+            svg: safe_set_svg(s, surfaces)?,
+        },
+    ])
+}
+
+/// The plain run's end in words.
 fn acc_plain_text(a: &AccFacts, s: &AccScenario) -> String {
     match a.plain_infeasible_at {
         Some(t) => format!(
@@ -185,6 +201,7 @@ fn acc_plain_text(a: &AccFacts, s: &AccScenario) -> String {
     }
 }
 
+/// The learned run in words.
 fn acc_learned_text(a: &AccFacts) -> String {
     match a.learned_infeasible_at {
         Some(t) => format!("QP infeasible at t = {t:.1} s"),
@@ -195,6 +212,7 @@ fn acc_learned_text(a: &AccFacts) -> String {
     }
 }
 
+/// The learned set against the closed-form one, in words.
 fn acc_sets_text(a: &AccFacts) -> String {
     let c = &a.safe_sets;
     format!(

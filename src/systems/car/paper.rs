@@ -13,7 +13,7 @@ use crate::io::IoError;
 use crate::learn::IterationRow;
 use crate::report::plot::thousands;
 use crate::report::reproduce::section::{
-    Claim, Figure, GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section,
+    Block, Claim, Figure, GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section,
     SettingsItem, Verdict, cell, fact, heading, para, table,
 };
 use crate::report::reproduce::study::{
@@ -370,36 +370,7 @@ fn section(
         car_features_formula(&default.features),
         combine_text(&paper.settings),
     )));
-    blocks.push(table(
-        &[
-            "features",
-            &format!("first iteration below {OVERTAKING_EPS}"),
-            "iterations run",
-            "test (in band)",
-            "generalization rate",
-            "H >= 0 (gen.)",
-            "coverage (ours)",
-            "training [s]",
-        ],
-        [paper, default]
-            .iter()
-            .map(|s| {
-                let e = &s.evaluation;
-                vec![
-                    cell(overtaking_features_label(s), ""),
-                    first_below(s)
-                        .map_or("never".into(), |row| row.iteration.to_string())
-                        .into(),
-                    s.table.len().to_string().into(),
-                    measured(&e.in_band_rate).into(),
-                    measured(&e.generalization_rate).into(),
-                    measured(&e.generalization_h_nonnegative).into(),
-                    measured(&e.coverage).into(),
-                    format!("{:.1}", s.train_seconds).into(),
-                ]
-            })
-            .collect(),
-    ));
+    blocks.push(studies_table(paper, default));
     for (id, study) in [("overtaking-paper", paper), ("overtaking-default", default)] {
         blocks.push(heading(
             3,
@@ -416,56 +387,8 @@ fn section(
         features_phrase(&default.features),
         format_args!("learned ({})", default.features)
     )));
-    blocks.push(table(
-        &[
-            "controller",
-            "features",
-            "every QP feasible",
-            "first infeasible QP [s]",
-            "QPs",
-            "min clearance [m]",
-            "min edge margin [m]",
-            "passed",
-            "final v [m/s]",
-            "final y [m]",
-            "min v [m/s]",
-            "relaxed steps",
-            "relaxed on conflict",
-            "overtook",
-        ],
-        runs.iter()
-            .map(|o| {
-                let p = &o.report;
-                vec![
-                    cell(o.controller.clone(), ""),
-                    o.features.clone().into(),
-                    yes_no(p.all_feasible).into(),
-                    p.infeasible_at
-                        .map_or("-".into(), |t| format!("{t:.1}"))
-                        .into(),
-                    p.steps.to_string().into(),
-                    format!("{:.3}", p.min_clearance).into(),
-                    format!("{:.3}", p.min_edge_margin).into(),
-                    yes_no(p.passed).into(),
-                    format!("{:.2}", p.final_speed).into(),
-                    format!("{:.2}", p.final_y).into(),
-                    format!("{:.2}", p.min_speed).into(),
-                    p.relaxed_steps.to_string().into(),
-                    p.conflict_steps.to_string().into(),
-                    cell(
-                        yes_no(o.overtook),
-                        if o.overtook {
-                            "v-reproduced"
-                        } else {
-                            "v-short"
-                        },
-                    ),
-                ]
-            })
-            .collect(),
-    ));
+    blocks.push(runs_table(&runs));
 
-    // ACC.
     let summaries: Vec<(String, String, bool)> = runs
         .iter()
         .map(|o| (o.controller.clone(), o.report.summary(), o.overtook))
@@ -514,4 +437,91 @@ fn glossary(default: &Study) -> Vec<GlossaryEntry> {
             keys(CarFeatures::ALL.iter().map(|f| f.key())),
             default.features)),
     ])
+}
+
+/// Both overtaking studies side by side: the first iteration below
+/// [`OVERTAKING_EPS`] and the final metrics.
+fn studies_table(paper: &Study, default: &Study) -> Block {
+    table(
+        &[
+            "features",
+            &format!("first iteration below {OVERTAKING_EPS}"),
+            "iterations run",
+            "test (in band)",
+            "generalization rate",
+            "H >= 0 (gen.)",
+            "coverage (ours)",
+            "training [s]",
+        ],
+        [paper, default]
+            .iter()
+            .map(|s| {
+                let e = &s.evaluation;
+                vec![
+                    cell(overtaking_features_label(s), ""),
+                    first_below(s)
+                        .map_or("never".into(), |row| row.iteration.to_string())
+                        .into(),
+                    s.table.len().to_string().into(),
+                    measured(&e.in_band_rate).into(),
+                    measured(&e.generalization_rate).into(),
+                    measured(&e.generalization_h_nonnegative).into(),
+                    measured(&e.coverage).into(),
+                    format!("{:.1}", s.train_seconds).into(),
+                ]
+            })
+            .collect(),
+    )
+}
+
+/// Every overtaking run: feasibility, clearances, speeds, relaxed rows, overtook.
+fn runs_table(runs: &[OvertakingRun]) -> Block {
+    table(
+        &[
+            "controller",
+            "features",
+            "every QP feasible",
+            "first infeasible QP [s]",
+            "QPs",
+            "min clearance [m]",
+            "min edge margin [m]",
+            "passed",
+            "final v [m/s]",
+            "final y [m]",
+            "min v [m/s]",
+            "relaxed steps",
+            "relaxed on conflict",
+            "overtook",
+        ],
+        runs.iter()
+            .map(|o| {
+                let p = &o.report;
+                vec![
+                    cell(o.controller.clone(), ""),
+                    o.features.clone().into(),
+                    yes_no(p.all_feasible).into(),
+                    p.infeasible_at
+                        .map_or("-".into(), |t| format!("{t:.1}"))
+                        .into(),
+                    p.steps.to_string().into(),
+                    format!("{:.3}", p.min_clearance).into(),
+                    format!("{:.3}", p.min_edge_margin).into(),
+                    yes_no(p.passed).into(),
+                    format!("{:.2}", p.final_speed).into(),
+                    format!("{:.2}", p.final_y).into(),
+                    format!("{:.2}", p.min_speed).into(),
+                    p.relaxed_steps.to_string().into(),
+                    p.conflict_steps.to_string().into(),
+                    cell(
+                        yes_no(o.overtook),
+                        if o.overtook {
+                            "v-reproduced"
+                        } else {
+                            "v-short"
+                        },
+                    ),
+                ]
+            })
+            .collect(),
+    )
 }

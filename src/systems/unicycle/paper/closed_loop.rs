@@ -87,7 +87,7 @@ fn run_counts(runs: &[(String, RobotRun)]) -> String {
 }
 
 /// The learned rows of one robot scenario: the paper's features and the default ones (key, rows).
-pub(super) struct LearnedRows<'a> {
+pub(super) struct LearnedConstraints<'a> {
     /// Rows learned with the paper's features.
     pub(super) paper: &'a [TypeConstraint],
     /// Key of the default features.
@@ -101,7 +101,7 @@ pub(super) struct LearnedRows<'a> {
 pub(super) fn fig6(
     ctx: &PaperContext<'_>,
     regular: &Scenario,
-    rows: &LearnedRows<'_>,
+    rows: &LearnedConstraints<'_>,
     outcomes: &mut Vec<Outcome>,
 ) -> Result<Vec<Figure>, ReportError> {
     let mut figures = Vec::new();
@@ -177,7 +177,7 @@ pub(super) fn fig6(
 pub(super) fn fig7(
     ctx: &PaperContext<'_>,
     irregular: &Scenario,
-    rows: &LearnedRows<'_>,
+    rows: &LearnedConstraints<'_>,
     outcomes: &mut Vec<Outcome>,
 ) -> Result<Figure, ReportError> {
     ctx.stage("Fig. 7 (robot-irregular: cases 1 and 2, with and without the detour tie-break)");

@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use crate::report::reproduce::section::{
-    Block, Claim, Figure, PaperContext, ReportError, Verdict, para,
+    Block, Claim, Figure, PaperContext, ReportError, ReproduceOptions, Verdict, para,
 };
 use crate::report::reproduce::study::one_seed;
 use crate::systems::unicycle::figures::{
@@ -103,9 +103,7 @@ pub(super) fn run(
     ctx: &PaperContext<'_>,
     regular: &Scenario,
 ) -> Result<(Fig4Facts, Vec<Figure>), ReportError> {
-    let (opts, folder) = (ctx.options, ctx.folder);
-    let mut figures = Vec::new();
-
+    let folder = ctx.folder;
     // Fig. 4: the plain QP to (40, 35), with and without the control box.
     ctx.stage("Fig. 4 (robot-regular: plain and relaxed runs)");
     let spec = RunSpec {
@@ -149,6 +147,19 @@ pub(super) fn run(
         relaxed_max_u2: max_control(&relaxed, 1),
         u_max: [regular.limits.u1_max, regular.limits.u2_max],
     };
+    let figures = figures(ctx.options, regular, &fig4, &plain, &relaxed)?;
+    Ok((fig4, figures))
+}
+
+/// Figs. 4a (both runs on the map) and 4b (the relaxed run's controls).
+fn figures(
+    opts: &ReproduceOptions,
+    regular: &Scenario,
+    fig4: &Fig4Facts,
+    plain: &RobotRun,
+    relaxed: &RobotRun,
+) -> Result<Vec<Figure>, ReportError> {
+    let mut figures = Vec::new();
     let dest = format!("({}, {})", regular.destination[0], regular.destination[1]);
     figures.push(Figure {
         stem: "fig4a_trajectories".into(),
@@ -177,14 +188,14 @@ pub(super) fn run(
                     name: "plain".into(),
                     runs: vec![LabelledRun {
                         label: dest.clone(),
-                        trajectory: &plain,
+                        trajectory: plain,
                     }],
                 },
                 ControllerRuns {
                     name: "relaxed bounds".into(),
                     runs: vec![LabelledRun {
                         label: dest.clone(),
-                        trajectory: &relaxed,
+                        trajectory: relaxed,
                     }],
                 },
             ],
@@ -208,12 +219,12 @@ pub(super) fn run(
             "Fig. 4b: controls of the run to (40, 35)",
             &[LabelledRun {
                 label: "relaxed bounds".into(),
-                trajectory: &relaxed,
+                trajectory: relaxed,
             }],
             true,
         )?,
     });
-    Ok((fig4, figures))
+    Ok(figures)
 }
 
 /// The claims of Fig. 4: the plain QP goes infeasible near A (4a), the

@@ -65,7 +65,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
     loop_figures.extend(closed_loop::fig6(
         ctx,
         &regular,
-        &closed_loop::LearnedRows {
+        &closed_loop::LearnedConstraints {
             paper: &reg.constraint(),
             default_key: reg_default.key(),
             default: &regd.constraint(),
@@ -90,7 +90,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
     loop_figures.push(closed_loop::fig7(
         ctx,
         &irregular,
-        &closed_loop::LearnedRows {
+        &closed_loop::LearnedConstraints {
             paper: &irr.constraint(),
             default_key: irr_default.key(),
             default: &irrd.constraint(),
