@@ -245,3 +245,62 @@ fn write_files(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `results.json` is, to the byte, `serde_json::to_string_pretty` of a
+    /// struct with the same entries in the same order.
+    #[test]
+    fn results_json_is_pretty_json_of_the_entries_in_order() {
+        #[derive(serde::Serialize)]
+        struct Expected {
+            a_list: Vec<[f64; 2]>,
+            b_empty: Vec<u8>,
+            c_nested: serde_json::Value,
+            claims: Vec<Claim>,
+            stages: Vec<StageTime>,
+            seed: u64,
+            sensor_seeds: Vec<u64>,
+            quick: bool,
+            seconds: f64,
+        }
+        let nested = serde_json::json!({"k": {"deep": [true, null], "e": {}}, "s": "x\ny"});
+        let stages = vec![StageTime {
+            stage: "one".into(),
+            seconds: 0.25,
+        }];
+        let r = Reproduction {
+            facts: vec![
+                fact("a_list", &vec![[1.5, 2.0]]).unwrap(),
+                fact("b_empty", &Vec::<u8>::new()).unwrap(),
+                fact("c_nested", &nested).unwrap(),
+            ],
+            claims: Vec::new(),
+            stages: stages.clone(),
+            seed: 7,
+            sensor_seeds: vec![0, 1],
+            quick: true,
+            seconds: 1.0,
+            summary: String::new(),
+        };
+        let expected = Expected {
+            a_list: vec![[1.5, 2.0]],
+            b_empty: Vec::new(),
+            c_nested: nested.clone(),
+            claims: Vec::new(),
+            stages,
+            seed: 7,
+            sensor_seeds: vec![0, 1],
+            quick: true,
+            seconds: 1.0,
+        };
+        assert_eq!(
+            r.results_json().unwrap(),
+            serde_json::to_string_pretty(&expected).unwrap()
+        );
+        assert_eq!(r.fact("c_nested"), Some(nested));
+        assert_eq!(r.fact("missing"), None);
+    }
+}

@@ -107,15 +107,13 @@ fn verdict(d: &mut Vec<Block>, r: &Reproduction, sections: &[Section]) {
     ));
 }
 
-/// The report's own glossary rows: the learning, table and verdict terms.
+/// The report's own glossary rows: the learning, table and verdict terms
+/// (ranks 10, 20, 70-120, 180, 190, 270, 280; a system's own terms, such as
+/// what is admissible for it, rank between them).
 fn own_glossary() -> Vec<GlossaryEntry> {
-    let rows: [(u16, &str, String); 16] = [
+    let rows: [(u16, &str, String); 12] = [
         (10, "rate (QP infeasibility rate)", "infeasible / admissible among the sampled states of an iteration, labelled with the rows learned so far; `k of n` gives the counts (docs/method.md, section 9)".into()),
         (20, "accuracy", "share of the class-balanced held-out set on which H(z) >= 0 exactly when the label is +1 (feasible)".into()),
-        (30, "admissible", "a state inside the sets the HOCBFs keep invariant (b >= 0 and ψ1 >= 0 for every disk of the type) and with every learned H_k >= 0 so far; only admissible states are labelled (docs/method.md, section 8.3)".into()),
-        (40, "in band / test (in band)", "states drawn in the sampling band (distance 7-13 m to the nearest centre); the final test draws batches until it holds at least the paper's count of admissible states".into()),
-        (50, "generalization", "states of the band outside the sampling band (distance 13-32 m): their infeasibility rate, and the share with H >= 0".into()),
-        (60, "H >= 0 (gen.)", "among generalization states with b >= 0 and ψ1 >= 0 for every disk, the share with every H_k >= 0 (the paper's \"accuracy 100 % (i.e. H >= 0)\")".into()),
         (70, "coverage (ours)", "among in-band test states admissible and feasible without learned rows, the share the learned rows admit (every H_k >= 0): a rate of 0 means little if coverage is low (docs/method.md, section 9)".into()),
         (80, "\"1k (20k)\"", "test column: the accuracy set (1k states) and, in brackets, the states the rate was measured on (20k) (the paper's reading, docs/method.md, section 10)".into()),
         (90, "train", "samples the SVM was fitted on (class-balanced)".into()),
@@ -232,4 +230,43 @@ fn settings(r: &Reproduction, sections: &[Section], mode: &str) -> Vec<String> {
         .into_iter()
         .map(|s| s.text)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Equal ranks make one item, texts in order; the result sorts by rank.
+    #[test]
+    fn items_of_equal_rank_merge_in_order() {
+        let item = |rank, text: &str| SettingsItem {
+            rank,
+            text: text.into(),
+        };
+        let merged = merged_by_rank(
+            vec![item(30, "b"), item(10, "a"), item(30, "; c"), item(20, "x")],
+            |s| s.rank,
+            |s| &mut s.text,
+        );
+        let texts: Vec<&str> = merged.iter().map(|s| s.text.as_str()).collect();
+        assert_eq!(texts, ["a", "x", "b; c"]);
+    }
+
+    /// A section's glossary row lands between the report's own by rank.
+    #[test]
+    fn section_terms_rank_between_the_reports_own() {
+        let section = Section {
+            glossary: GlossaryEntry::rows([
+                (185, "mine", "my meaning".to_owned()),
+                (190, "features", ". Mine: `m`".to_owned()),
+            ]),
+            ..Section::default()
+        };
+        let rows = glossary(&[section]);
+        let terms: Vec<&str> = rows.iter().map(|r| r[0].text.as_str()).collect();
+        let at = |t: &str| terms.iter().position(|x| *x == t).unwrap_or(usize::MAX);
+        assert!(at("iter.") < at("mine") && at("mine") < at("features"));
+        let features = &rows[at("features")][1].text;
+        assert!(features.ends_with("section 8.1). Mine: `m`"), "{features}");
+    }
 }

@@ -349,3 +349,25 @@ pub fn coverage_claim(study: &Study, section: &str) -> Claim {
         false,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lists_read_with_and() {
+        let l = |items: &[&str]| and_list(&items.iter().map(|s| s.to_string()).collect::<Vec<_>>());
+        assert_eq!(l(&[]), "");
+        assert_eq!(l(&["a"]), "a");
+        assert_eq!(l(&["a", "b"]), "a and b");
+        assert_eq!(l(&["a", "b", "c"]), "a, b and c");
+    }
+
+    #[test]
+    fn file_names_of_features_and_controllers() {
+        assert_eq!(suffix(PAPER_FEATURES), "");
+        assert_eq!(suffix("polar"), "_polar");
+        assert_eq!(file_stem("learned (polar)"), "learned_polar");
+        assert_eq!(file_stem("plain, detour"), "plain_detour");
+    }
+}

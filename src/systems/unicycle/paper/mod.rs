@@ -122,10 +122,15 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
     Ok(vec![tables, coverage, closed])
 }
 
-/// The robot's glossary rows (ranks between the report's own, see
-/// [`GlossaryEntry`]).
+/// The robot's glossary rows: what is admissible and the bands of Tables I
+/// and II, the closed-loop terms, its feature maps (ranks between the
+/// report's own, see [`GlossaryEntry`]).
 fn glossary(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<GlossaryEntry> {
-    let rows: [(u16, &str, String); 11] = [
+    let rows: [(u16, &str, String); 15] = [
+        (30, "admissible", "a state inside the sets the HOCBFs keep invariant (b >= 0 and ψ1 >= 0 for every disk of the type) and with every learned H_k >= 0 so far; only admissible states are labelled (docs/method.md, section 8.3)".into()),
+        (40, "in band / test (in band)", "states drawn in the sampling band (distance 7-13 m to the nearest centre); the final test draws batches until it holds at least the paper's count of admissible states".into()),
+        (50, "generalization", "states of the band outside the sampling band (distance 13-32 m): their infeasibility rate, and the share with H >= 0".into()),
+        (60, "H >= 0 (gen.)", "among generalization states with b >= 0 and ψ1 >= 0 for every disk, the share with every H_k >= 0 (the paper's \"accuracy 100 % (i.e. H >= 0)\")".into()),
         (130, "controller", "`plain`: the CBF-CLF-QP (overtaking: CBF-QP) without learned rows; `learned`: with the learned constraint, the paper's features; `learned (polar)` and the like: with the named features; `..., detour`: with the detour tie-break".into()),
         (140, "min clearance [m]", format!("the smallest distance to the safe circle of any obstacle (or the other car's covering disk) over the run; negative beyond {COLLISION_TOLERANCE:e} m is a collision (within it, a run sliding along a barrier; the Monte-Carlo study counts the same way)")),
         (150, "final distance [m]", "distance to the destination at the last recorded state".into()),
