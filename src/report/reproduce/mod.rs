@@ -92,17 +92,15 @@ impl Reproduction {
             fact("quick", &self.quick)?,
             fact("seconds", &self.seconds)?,
         ]);
-        let body: Vec<String> = entries
-            .iter()
-            .map(|(key, value)| {
-                // A value one level down: every line after its first indented once more.
-                format!(
-                    "  {}: {}",
-                    serde_json::to_string(key).unwrap_or_default(),
-                    value.replace('\n', "\n  ")
-                )
-            })
-            .collect();
+        let mut body = Vec::with_capacity(entries.len());
+        for (key, value) in &entries {
+            // A value one level down: every line after its first indented once more.
+            body.push(format!(
+                "  {}: {}",
+                serde_json::to_string(key)?,
+                value.replace('\n', "\n  ")
+            ));
+        }
         Ok(format!("{{\n{}\n}}", body.join(",\n")))
     }
 }
