@@ -9,7 +9,7 @@ use super::section::{
     text_table, verdict_cell,
 };
 use super::study::{and_list, seeds_text};
-use super::verdict::{RUNS_GAP, SHARE_GAP, VERDICT_RULES};
+use super::verdict::{RUNS_GAP, SHARE_GAP, VERDICT_RULES, VERDICT_RULES_END};
 
 /// The document: title, verdict, contents, glossary, the sections in order,
 /// figures, time per stage, settings.
@@ -108,10 +108,11 @@ fn verdict(d: &mut Vec<Block>, r: &Reproduction, sections: &[Section]) {
 }
 
 /// The report's own glossary rows: the learning, table and verdict terms
-/// (ranks 10, 20, 70-120, 180, 190, 270, 280; a system's own terms, such as
-/// what is admissible for it, rank between them).
+/// (ranks 10, 20, 70-120, 180, 190, 270, 279, 280; a system's own terms,
+/// such as what is admissible for it, rank between them, and its verdict
+/// rules of closed loops between 270 and 279).
 fn own_glossary() -> Vec<GlossaryEntry> {
-    let rows: [(u16, &str, String); 12] = [
+    let rows: [(u16, &str, String); 13] = [
         (10, "rate (QP infeasibility rate)", "infeasible / admissible among the sampled states of an iteration, labelled with the rows learned so far; `k of n` gives the counts (docs/method.md, section 9)".into()),
         (20, "accuracy", "share of the class-balanced held-out set on which H(z) >= 0 exactly when the label is +1 (feasible)".into()),
         (70, "coverage (ours)", "among in-band test states admissible and feasible without learned rows, the share the learned rows admit (every H_k >= 0): a rate of 0 means little if coverage is low (docs/method.md, section 9)".into()),
@@ -123,23 +124,26 @@ fn own_glossary() -> Vec<GlossaryEntry> {
         (180, "iter.", "iteration of the feedback loop; the last iteration only measures the rate of the final rows".into()),
         (190, "features", "the features z of the learned hypersurface (docs/method.md, section 8.1)".into()),
         (270, "reproduced / better / short", VERDICT_RULES.into()),
+        (279, "reproduced / better / short", VERDICT_RULES_END.into()),
         (280, "⚠ large gap", format!("a rate at least 10 times the paper's (or at least 0.001 where the paper has 0), H >= 0 on less than {SHARE_GAP} of the generalization band where the paper has all of it, fewer than {:.0} % of the runs succeeding where the paper claims all, or a failed qualitative claim", RUNS_GAP * 100.0)),
     ];
     GlossaryEntry::rows(rows)
 }
 
-/// Items of equal rank merged into one (the first one's key, the texts
-/// concatenated in order), sorted by rank (stable).
-fn merged_by_rank<T>(
+/// Items sorted by rank (stable), then each run of consecutive items that
+/// `same` pairs merged into one: the first one's key, the texts concatenated
+/// in order.
+fn merged<T>(
     mut items: Vec<T>,
     rank: impl Fn(&T) -> u16,
+    same: impl Fn(&T, &T) -> bool,
     text: impl Fn(&mut T) -> &mut String,
 ) -> Vec<T> {
     items.sort_by_key(&rank);
     let mut out: Vec<T> = Vec::new();
     for mut item in items {
         match out.last_mut() {
-            Some(last) if rank(last) == rank(&item) => {
+            Some(last) if same(last, &item) => {
                 let more = std::mem::take(text(&mut item));
                 text(last).push_str(&more);
             }
@@ -153,10 +157,15 @@ fn merged_by_rank<T>(
 fn glossary(sections: &[Section]) -> Vec<Vec<Cell>> {
     let mut rows = own_glossary();
     rows.extend(sections.iter().flat_map(|s| s.glossary.iter().cloned()));
-    merged_by_rank(rows, |g| g.rank, |g| &mut g.meaning)
-        .into_iter()
-        .map(|g| vec![cell(g.term, ""), g.meaning.into()])
-        .collect()
+    merged(
+        rows,
+        |g| g.rank,
+        |a, b| a.term == b.term,
+        |g| &mut g.meaning,
+    )
+    .into_iter()
+    .map(|g| vec![cell(g.term, ""), g.meaning.into()])
+    .collect()
 }
 
 /// The time-per-stage table.
@@ -226,7 +235,7 @@ fn settings(r: &Reproduction, sections: &[Section], mode: &str) -> Vec<String> {
         },
     ];
     items.extend(sections.iter().flat_map(|s| s.settings.iter().cloned()));
-    merged_by_rank(items, |s| s.rank, |s| &mut s.text)
+    merged(items, |s| s.rank, |a, b| a.rank == b.rank, |s| &mut s.text)
         .into_iter()
         .map(|s| s.text)
         .collect()
@@ -243,16 +252,18 @@ mod tests {
             rank,
             text: text.into(),
         };
-        let merged = merged_by_rank(
+        let merged = merged(
             vec![item(30, "b"), item(10, "a"), item(30, "; c"), item(20, "x")],
             |s| s.rank,
+            |a, b| a.rank == b.rank,
             |s| &mut s.text,
         );
         let texts: Vec<&str> = merged.iter().map(|s| s.text.as_str()).collect();
         assert_eq!(texts, ["a", "x", "b; c"]);
     }
 
-    /// A section's glossary row lands between the report's own by rank.
+    /// A section's glossary row lands between the report's own by rank;
+    /// consecutive rows of one term are one row.
     #[test]
     fn section_terms_rank_between_the_reports_own() {
         let section = Section {

@@ -236,10 +236,10 @@ pub struct Figure {
     pub svg: String,
 }
 
-/// One glossary row. Rows sort by `rank` (the report's own rows are
-/// 10, 20, ..., 120, 180, 270, 280); rows of equal rank from several sections
-/// are one row: the first one's term, the meanings concatenated in
-/// registry order.
+/// One glossary row. Rows sort by `rank` (the report's own are listed in
+/// `page`; equal ranks keep registry order), and consecutive rows of the
+/// same term are one row, their meanings concatenated: a system adds to the
+/// report's `features` (rank 190) and to the verdict rules (between 270 and 279).
 #[derive(Clone, Debug)]
 pub struct GlossaryEntry {
     /// Place in the glossary.

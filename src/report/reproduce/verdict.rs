@@ -54,8 +54,13 @@ pub const SHARE_GAP: f64 = 0.99;
 /// Below this share of successful runs where the paper claims all, the gap is large.
 pub const RUNS_GAP: f64 = 0.9;
 
-/// The verdict and gap rules, as the glossary states them.
-pub const VERDICT_RULES: &str = "Rates and shares: our 95 % Wilson interval against the paper's (its rate on its sample count): *better* when ours lies entirely on the better side, *short* when entirely on the worse side, *reproduced* when they overlap. Closed loops: *reproduced* when the claim holds on every run counted (Fig. 7: every QP feasible, no collision, and more than half of the runs arrive, the paper's \"in most cases\"), else *short*. The overtaking iteration count (judged on the paper's features): *reproduced* within 2 of the paper's 6, *better* below, *short* above or never. *ours only*: nothing in the paper to compare with.";
+/// The verdict rule of rates and shares, as the glossary states it (the
+/// glossary row `reproduced / better / short` opens with it; systems add
+/// their closed-loop rules, [`VERDICT_RULES_END`] closes it).
+pub const VERDICT_RULES: &str = "Rates and shares: our 95 % Wilson interval against the paper's (its rate on its sample count): *better* when ours lies entirely on the better side, *short* when entirely on the worse side, *reproduced* when they overlap.";
+
+/// The end of the glossary row of the verdicts: what `ours only` means.
+pub const VERDICT_RULES_END: &str = " *ours only*: nothing in the paper to compare with.";
 
 /// A measured rate or share: 4 decimals, or 2 significant digits of its
 /// distance to 0 or 1 when that is below 0.001 (so that 19 of 19,661 does

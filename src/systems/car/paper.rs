@@ -436,6 +436,7 @@ fn glossary(default: &Study) -> Vec<GlossaryEntry> {
         (190, "features", format!(". Overtaking: {}, `relative` the paper's; *our default* is the scenario's `training.features` ({})",
             keys(CarFeatures::ALL.iter().map(|f| f.key())),
             default.features)),
+        (272, "reproduced / better / short", format!(" The overtaking iteration count (judged on the paper's features): *reproduced* within 2 of the paper's {PAPER_OVERTAKING_ITERATIONS}, *better* below, *short* above or never.")),
     ])
 }
 

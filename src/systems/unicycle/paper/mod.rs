@@ -126,7 +126,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
 /// and II, the closed-loop terms, its feature maps (ranks between the
 /// report's own, see [`GlossaryEntry`]).
 fn glossary(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<GlossaryEntry> {
-    let rows: [(u16, &str, String); 15] = [
+    let rows: [(u16, &str, String); 16] = [
         (30, "admissible", "a state inside the sets the HOCBFs keep invariant (b >= 0 and ψ1 >= 0 for every disk of the type) and with every learned H_k >= 0 so far; only admissible states are labelled (docs/method.md, section 8.3)".into()),
         (40, "in band / test (in band)", "states drawn in the sampling band (distance 7-13 m to the nearest centre); the final test draws batches until it holds at least the paper's count of admissible states".into()),
         (50, "generalization", "states of the band outside the sampling band (distance 13-32 m): their infeasibility rate, and the share with H >= 0".into()),
@@ -145,6 +145,7 @@ fn glossary(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<Gloss
         (240, "outcome: timed_out", "still on its way at t_f; ◆ on figures".into()),
         (250, "sensor seed", "seed of the sensor's noise; the closed-loop tables count every seed, the figures show the first".into()),
         (260, "detour", "the optional tie-break of the heading CLF (`[closed_loop] detour_clearance`, here v_max / u1_max = 10 m): when a near disk hides the destination, aim past the disks' shadow (docs/method.md, sections 4 and 11.4); off in the shipped scenarios".into()),
+        (271, "reproduced / better / short", " Closed loops: *reproduced* when the claim holds on every run counted (Fig. 7: every QP feasible, no collision, and more than half of the runs arrive, the paper's \"in most cases\"), else *short*.".into()),
     ];
     GlossaryEntry::rows(rows)
 }
