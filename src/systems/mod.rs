@@ -19,6 +19,7 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use crate::api::{AppError, Model, SystemScenario};
+use crate::report::reproduce::PaperExperiments;
 
 pub mod acc;
 pub mod car;
@@ -77,6 +78,10 @@ pub struct SystemEntry {
     /// Its own measurements in `feasible bench` (`quick`: fewer repeats),
     /// beside the ones every system gets; `None`: none.
     pub bench: Option<OwnBench>,
+    /// Its experiments of `feasible reproduce` (the paper's tables and
+    /// figures, or an example beside them), run in registry order; `None`:
+    /// it takes no part in the reproduction.
+    pub paper: Option<PaperExperiments>,
 }
 
 /// The registry: every system kind, in the order messages list them.

@@ -50,6 +50,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     feature_key: |_| None,
     features_hint: || None,
     bench: None,
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 /// Loads an ACC model, with a plain message when the file is another system's.

@@ -47,6 +47,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
         ))
     },
     bench: None,
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 /// The overtaking scenario with the features of `model` (a car model), so

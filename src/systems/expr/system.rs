@@ -31,6 +31,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
     feature_key: |_| None,
     features_hint: || None,
     bench: Some(super::bench::measurements),
+    paper: None,
 };
 
 /// Loads an expression-defined model, with a plain message when the file is another system's.

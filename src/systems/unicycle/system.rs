@@ -56,6 +56,7 @@ pub static ENTRY: SystemEntry = SystemEntry {
         ))
     },
     bench: None,
+    paper: Some(super::paper::EXPERIMENTS),
 };
 
 fn err(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> AppError {
