@@ -272,13 +272,14 @@ def test_car_model_rows_and_labels(tmp_path, cli, acc_model_file):
 def test_training_progress(regular, capsys):
     regular.train(seed=1)
     err = capsys.readouterr().err
-    # Six iterations at most plus the final evaluation: seven stages until the
-    # stop rule fires (after iteration 3 with seed 1), then the final one is 4/4.
-    assert "[1/7] iteration 1 labelling" in err and "[4/4] final evaluation" in err
+    # Six iterations at most plus the final evaluation: seven stages; the stop
+    # rule fires after iteration 3 with seed 1, and the final one is the 7th.
+    assert "[1/7] iteration 1 labelling" in err and "[3/7] iteration 3 labelling" in err
+    assert "[7/7] final evaluation (after 3 of at most 6 iterations)" in err
     for quiet in [False, None]:
         regular.train(seed=1, progress=quiet)
         assert capsys.readouterr().err == ""
     calls = []
     regular.train(seed=1, progress=lambda phase, done, total: calls.append((phase, done, total)))
     assert calls[0] == ("iteration 1 labelling", 0, 7)
-    assert calls[-1] == ("final evaluation", 3, 4)
+    assert calls[-1] == ("final evaluation (after 3 of at most 6 iterations)", 6, 7)

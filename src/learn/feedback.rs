@@ -881,7 +881,17 @@ where
         active = chosen;
         current = active.iter().map(|&i| surfaces[i].clone()).collect();
     }
-    progress("final evaluation", table.len(), table.len() + 1);
+    // The last stage of the count the iterations began (iterations the stop
+    // rule made unneeded are skipped), so a log reads [1/7] ... [3/7], [7/7].
+    progress(
+        &format!(
+            "final evaluation (after {} of at most {} iterations)",
+            table.len(),
+            settings.max_iterations
+        ),
+        settings.max_iterations,
+        settings.max_iterations + 1,
+    );
     let evaluation = evaluate_via(problem, &current, settings, seed, via)?;
     Ok(Trained {
         table,
