@@ -236,11 +236,21 @@ fn overtaking_text(p: &OvertakingReport) -> String {
 
 /// An overtaking run's outcome in a few words: `all 120 QPs feasible, overtook`.
 fn overtaking_outcome(o: &OvertakingRun) -> String {
+    let r = &o.report;
+    // A feasible QP with the learned row relaxed (H < 0 at the state, or in
+    // conflict) is not the hard constraint the paper enforces: say how often.
+    let relaxed = match (r.relaxed_steps, r.conflict_steps) {
+        (0, 0) => String::new(),
+        (k, 0) => format!(" (the learned row relaxed on {k} of them: H < 0)"),
+        (k, c) => format!(
+            " (the learned row relaxed on {k} of them: H < 0, {c} more in conflict with the other rows)"
+        ),
+    };
     format!(
         "{}, {}",
-        match o.report.infeasible_at {
+        match r.infeasible_at {
             Some(t) => format!("QP infeasible at t = {t:.1} s"),
-            None => format!("all {} QPs feasible", o.report.steps),
+            None => format!("all {} QPs feasible{relaxed}", r.steps),
         },
         if o.overtook {
             "overtook"
