@@ -227,11 +227,21 @@ pub(super) fn fig7(
         .iter()
         .map(|(name, rs)| format!("{name}: {}", run_counts(rs)))
         .collect();
+    // Why a Fig. 7 run stalls, where it does (the verdict's "short").
+    let stalled = fig7
+        .iter()
+        .flat_map(|(_, rs)| rs.iter())
+        .any(|(_, t)| matches!(t.outcome(), crate::core::simulate::Outcome::Stalled));
+    let why_stalled = if stalled {
+        " A run that stalls stops in front of the junction with every QP feasible: the relaxed heading CLF and the two disks' rows balance at a standstill, an equilibrium of the controller that no feasibility row removes (docs/method.md, section 11.4)."
+    } else {
+        ""
+    };
     Ok(Figure {
         stem: "fig7_irregular_cases".into(),
         group: "fig7".into(),
         caption: format!(
-            "Fig. 7: irregular obstacle, cases 1 and 2 (colour: controller; line style: case, 1 {}, 2 {}; start and destination markers carry the case number). {}. The detour tie-break aims the heading CLF past the disks' shadow (docs/method.md, sections 4 and 11.4). {MARKERS}. {}",
+            "Fig. 7: irregular obstacle, cases 1 and 2 (colour: controller; line style: case, 1 {}, 2 {}; start and destination markers carry the case number). {}.{why_stalled} The detour tie-break aims the heading CLF past the disks' shadow (docs/method.md, sections 4 and 11.4). {MARKERS}. {}",
             Dash::ALL[0].name(),
             Dash::ALL[1].name(),
             fig7_counts.join("; "),
