@@ -3,10 +3,9 @@
 //! system registers (`examples/acc.rs` compiles it outside the crate).
 
 use feasible::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel, features_of,
-    label_values, no_run_options, rows_of, typed_model,
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    features_of, first_qps_of, label_values, no_run_options, rows_of, sample_values, typed_model,
 };
-use feasible::api::{FirstQp, first_qps_of, sample_values};
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::feedback::{LearnSettings, Progress, train};

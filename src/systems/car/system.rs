@@ -1,17 +1,16 @@
 //! The overtaking car's row of the registry: [`SystemScenario`] for
 //! [`DrivingScenario`] (label, train, evaluate, simulate with its figures).
 
-use crate::api::{FirstQp, first_qps_of, sample_values};
-use crate::learn::problem::Region;
 use std::path::Path;
 
 use crate::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel, features_of,
-    label_values, no_run_options, pretty_json, rows_of, typed_model, write_file,
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    features_of, first_qps_of, label_values, no_run_options, pretty_json, rows_of, sample_values,
+    typed_model, write_file,
 };
 use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
-use crate::learn::problem::LearningProblem;
+use crate::learn::problem::{LearningProblem, Region};
 use crate::systems::car::learning::{CarLearning, CarType, car_model_file, load_car_model};
 use crate::systems::car::plant::CarFeatures;
 use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};

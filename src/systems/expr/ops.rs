@@ -4,11 +4,12 @@
 //! ([`crate::learn::train`], [`crate::learn::metrics::evaluate_with`],
 //! [`crate::core::simulate::simulate`]) on the compiled plant.
 
-use crate::api::{FirstQp, first_qps_of, sample_values};
-use crate::learn::problem::Region;
 use serde::{Deserialize, Serialize};
 
-use crate::api::{AppError, LearnedRows, RunRecord, features_of, label_values, rows_of};
+use crate::api::{
+    AppError, FirstQp, LearnedRows, RunRecord, features_of, first_qps_of, label_values, rows_of,
+    sample_values,
+};
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
 use crate::core::simulate::{AllActive, RunSpec, StallRule, simulate, trajectory_csv};
@@ -16,6 +17,7 @@ use crate::learn::LearnSettings;
 use crate::learn::feedback::{Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
 use crate::learn::model::{ModelFile, ModelMeta, model_file};
+use crate::learn::problem::Region;
 
 use super::Compiled;
 

@@ -1,9 +1,8 @@
 //! The registry row of expression-defined systems: [`SystemScenario`] for
 //! [`ExprScenario`], forwarding to its compiled [`super::ExprOps`].
 
-use crate::api::FirstQp;
 use crate::api::{
-    AppError, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
     check_horizon, check_samples, no_run_options, typed_model,
 };
 use crate::learn::feedback::{LearnSettings, Progress};

@@ -3,20 +3,19 @@
 //! `simulate` into a folder (one destination or every case, with
 //! `outcomes.csv` and the figures) and the random-map study (`montecarlo`).
 
-use crate::api::{FirstQp, first_qps_of, sample_values};
-use crate::learn::problem::Region;
 use std::path::Path;
 
 use crate::api::{
-    AppError, Event, Events, LearnedRows, Model, ModelSource, MonteCarloOptions, MonteCarloReport,
-    ObstacleInfo, RunRecord, SimOptions, SimulateReport, SystemScenario, TrainedModel,
-    label_values, pretty_json as pretty, typed_model, write_file,
+    AppError, Event, Events, FirstQp, LearnedRows, Model, ModelSource, MonteCarloOptions,
+    MonteCarloReport, ObstacleInfo, RunRecord, SimOptions, SimulateReport, SystemScenario,
+    TrainedModel, first_qps_of, label_values, pretty_json as pretty, sample_values, typed_model,
+    write_file,
 };
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Plant;
 use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
-use crate::learn::problem::LearningProblem;
+use crate::learn::problem::{LearningProblem, Region};
 use crate::systems::unicycle::dynamics::Unicycle;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::{
