@@ -90,6 +90,8 @@ where
     check_states(&names, values)?;
     let mut qp = crate::core::plant::plant_qp(problem.plant(), 8, 2);
     let mut count = 0;
+    // No learned rows: one `None` per obstacle, allocated once.
+    let mut none: Vec<Option<&Learned<_>>> = Vec::new();
     for chunk in values.chunks(names.len()) {
         let Some(sample) = problem.sample_from(chunk) else {
             continue;
@@ -101,7 +103,7 @@ where
             active: &active,
         };
         qp.reset_warm_start();
-        let none: Vec<Option<&Learned<_>>> = vec![None; s.obstacles.len()];
+        none.resize(s.obstacles.len(), None);
         let out = crate::core::plant::step_qp(
             problem.plant(),
             &mut qp,
