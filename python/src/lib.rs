@@ -579,7 +579,8 @@ impl Scenario {
         seed: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         let n = opt_u64(Some(n), "n")?.unwrap_or(0);
-        feasible::api::check_samples(usize::try_from(n).unwrap_or(usize::MAX)).map_err(py_err)?;
+        feasible::api::check_samples(usize::try_from(n).unwrap_or(usize::MAX))
+            .map_err(|e| value_err(format!("n: {e}")))?;
         let region = match region {
             "band" => Region::Band,
             "generalization" => Region::Generalization,

@@ -131,5 +131,5 @@ def test_sample_draws_the_band(di):
     assert di.sample(10, region="generalization").shape == (10, 4)
     with pytest.raises(ValueError, match="region must be"):
         di.sample(10, region="bnad")
-    with pytest.raises(ValueError, match="samples must be in"):
+    with pytest.raises(ValueError, match="n: samples must be in"):
         di.sample(0)

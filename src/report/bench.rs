@@ -106,11 +106,6 @@ fn clarabel_solve(qp: &AssembledQp) -> Option<Vec<f64>> {
     }
 }
 
-/// A built-in scenario, through the registry.
-fn builtin(name: &str) -> Result<Box<dyn SystemScenario>, AppError> {
-    crate::api::load(name)
-}
-
 /// Seconds of the fastest of five runs of `work` (the first also pays for
 /// page faults and a cold cache; a shared machine slows single runs).
 fn best_of_five(mut work: impl FnMut() -> Result<(), AppError>) -> Result<f64, AppError> {
@@ -146,8 +141,8 @@ pub fn run(
     skip_irregular: bool,
     progress: &dyn Fn(&str),
 ) -> Result<BenchReport, AppError> {
-    let regular = builtin("robot-regular")?;
-    let irregular = builtin("robot-irregular")?;
+    let regular = crate::api::load("robot-regular")?;
+    let irregular = crate::api::load("robot-irregular")?;
 
     progress("QP solve: ours vs Clarabel");
     let n_qp = if quick { 500 } else { 2000 };
@@ -293,7 +288,7 @@ pub fn run(
     } else {
         Some(train_time(&*irregular)?)
     };
-    let train_overtaking_s = train_time(&*builtin("overtaking")?)?;
+    let train_overtaking_s = train_time(&*crate::api::load("overtaking")?)?;
     progress("expression-defined systems");
     let expressions = expressions(quick)?;
     let mut systems = Vec::new();
@@ -394,7 +389,7 @@ pub struct ExprBench {
 /// Labels per second of `acc` and `acc_expr` on the same states, one
 /// thread, alternating (best of five each, so that load hits both alike).
 pub fn expressions(quick: bool) -> Result<ExprBench, AppError> {
-    let builtin = builtin("acc")?;
+    let builtin = crate::api::load("acc")?;
     let expr = crate::api::from_toml(include_str!("../../scenarios/acc_expr.toml"), "acc_expr")?;
     let n = if quick { 2_000 } else { 20_000 };
     let states = builtin.sample(n, Region::Band, 5)?;

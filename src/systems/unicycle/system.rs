@@ -480,7 +480,8 @@ fn closed_loop_keys(a: &Scenario, b: &Scenario) -> Vec<&'static str> {
     keys
 }
 
-/// The controllers of the study from learned models: one per group.
+/// The controllers of the study from learned models: one per group (each
+/// non-empty: [`MonteCarloOptions::validate`] ran first).
 fn file_controllers(
     base: &Scenario,
     scenario: &Scenario,
@@ -505,11 +506,6 @@ fn file_controllers(
                 )));
             }
             constraints.push(c);
-        }
-        if constraints.is_empty() {
-            return Err(AppError::Input(
-                "--constraint: a group with no model in it".into(),
-            ));
         }
         let controller = mc::ControllerSpec::learned(
             scenario,
