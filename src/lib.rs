@@ -43,5 +43,6 @@ pub mod api;
 pub mod core;
 pub mod io;
 pub mod learn;
+pub mod plot;
 pub mod report;
 pub mod systems;

@@ -1,5 +1,5 @@
 //! End to end: `feasible reproduce --quick` writes a report with every table and figure.
-use feasible::report::plot::thousands;
+use feasible::plot::thousands;
 use std::process::Command;
 
 /// `0.00028 (36 of 128,834)`, as the summary prints a measured rate.

@@ -1,6 +1,7 @@
-//! Figures, the reproduction of the paper and the benchmarks.
+//! The reproduction of the paper and the benchmarks (the figures they
+//! draw come from [`crate::plot`]).
 //!
-//! [`plot`] draws SVG figures (no fonts needed); [`reproduce`] runs every
+//! [`reproduce`] runs every
 //! experiment of the paper into one self-contained report; `bench`
 //! measures the solver, the labeller and training against references;
 //! `progress` shows the progress of long work on the command line.
@@ -9,7 +10,6 @@
 
 #[cfg(feature = "bench")]
 pub mod bench;
-pub mod plot;
 #[cfg(feature = "cli")]
 pub mod progress;
 pub mod reproduce;

@@ -20,7 +20,7 @@ use crate::core::simulate::SimError;
 use crate::io::{IoError, RunFolder};
 use crate::learn::LearnError;
 use crate::learn::model::ModelError;
-use crate::report::plot::PlotError;
+use crate::plot::PlotError;
 use crate::systems::ScenarioError;
 
 /// Errors of `reproduce`.

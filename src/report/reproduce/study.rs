@@ -12,7 +12,7 @@ use crate::learn::feedback::Combine;
 use crate::learn::{
     Evaluation, IterationRow, LearnError, LearnSettings, LearningProblem, Measured, Trained, train,
 };
-use crate::report::plot::thousands;
+use crate::plot::thousands;
 
 use super::render::csv_table;
 use super::section::{Block, Cell, Claim, OURS, ReproduceOptions, cell, gap_cell, table};

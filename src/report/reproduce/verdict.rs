@@ -4,7 +4,7 @@
 
 use crate::learn::Measured;
 use crate::learn::metrics::wilson_interval;
-use crate::report::plot::thousands;
+use crate::plot::thousands;
 
 use super::section::{Block, Claim, Verdict, para};
 

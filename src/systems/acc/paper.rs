@@ -9,7 +9,7 @@ use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::model::{ModelMeta, model_file};
-use feasible::report::plot::thousands;
+use feasible::plot::thousands;
 use feasible::report::reproduce::section::{
     Block, Claim, Figure, OURS, PaperContext, PaperExperiments, ReportError, Section, Verdict,
     fact, heading, para,

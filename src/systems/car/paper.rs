@@ -11,7 +11,7 @@ use serde::Serialize;
 use crate::core::learned::Hypersurface;
 use crate::io::IoError;
 use crate::learn::IterationRow;
-use crate::report::plot::thousands;
+use crate::plot::thousands;
 use crate::report::reproduce::section::{
     Block, Claim, Figure, GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section,
     SettingsItem, Verdict, cell, fact, heading, para, table,

@@ -12,7 +12,7 @@ use crate::core::simulate::{
     AllActive, RunSpec, SimError, StallRule, Step, Trajectory, simulate, trajectory_csv,
 };
 use crate::io::{create_dir, write_atomic};
-use crate::report::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
+use crate::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
 use crate::systems::car::plant::{CarPlant, MovingDisk};
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::car::scenario::DrivingScenario;
@@ -320,7 +320,7 @@ pub fn snapshots_svg(
             )),
         });
     }
-    crate::report::plot::road_snapshots_svg(title, &snaps)
+    crate::plot::road_snapshots_svg(title, &snaps)
 }
 
 /// `7` for 7.0, `4.6` otherwise.
@@ -344,7 +344,7 @@ pub fn controls_svg(
     let end = traj
         .infeasible_at
         .and(t.last())
-        .map(|&t| (crate::report::plot::RunEnd::Infeasible, t));
+        .map(|&t| (crate::plot::RunEnd::Infeasible, t));
     let series = |label: &str, f: &dyn Fn(&Step<4, 2>) -> f64| Series {
         label: label.into(),
         t: t.clone(),
@@ -384,7 +384,7 @@ pub fn controls_svg(
         ],
         ..Default::default()
     };
-    crate::report::plot::time_svg(&fig)
+    crate::plot::time_svg(&fig)
 }
 
 /// The speed axis of [`controls_svg`]: the run's speeds and both bounds

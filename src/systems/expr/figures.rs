@@ -4,7 +4,7 @@
 use crate::api::RunRecord;
 use crate::core::barrier::BarrierFunction;
 use crate::core::controller::InputBounds;
-use crate::report::plot::{PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
+use crate::plot::{PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
 
 use super::Compiled;
 

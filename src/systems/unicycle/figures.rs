@@ -1,5 +1,5 @@
 //! Figures of robot runs and training data (paper Figs. 4–7), built from
-//! library results and drawn by [`crate::report::plot`] as SVG strings.
+//! library results and drawn by [`crate::plot`] as SVG strings.
 //!
 //! Every run ends in the marker of its outcome ([`RunEnd`]): arrived, QP
 //! infeasible, stalled or timed out. A run that arrived is drawn only up to
@@ -8,7 +8,7 @@
 
 use crate::core::learned::Hypersurface;
 use crate::core::simulate::Outcome;
-use crate::report::plot::{
+use crate::plot::{
     Boundary, Disk, MapCase, MapRun, PlotError, RunEnd, RunMap, ScatterFigure, Series, TimeFigure,
     TimePanel, zero_contour,
 };
@@ -127,7 +127,7 @@ pub fn runs_map_svg(
     title: &str,
     runs: &[LabelledRun<'_>],
 ) -> Result<String, PlotError> {
-    crate::report::plot::run_map_svg(&RunMap {
+    crate::plot::run_map_svg(&RunMap {
         title: title.to_owned(),
         disks: sensed_disks(scenario, runs.iter().map(|r| r.trajectory)),
         controllers: vec![String::new()],
@@ -171,7 +171,7 @@ pub fn comparison_map_svg(
     if cases.len() == 1 {
         cases[0].label.clear();
     }
-    crate::report::plot::run_map_svg(&RunMap {
+    crate::plot::run_map_svg(&RunMap {
         title: title.to_owned(),
         disks: sensed_disks(
             scenario,
@@ -227,7 +227,7 @@ pub fn controls_svg(
     };
     let lim = scenario.limits;
     let bounds = |b: f64| Some((-b, b));
-    crate::report::plot::time_svg(&TimeFigure {
+    crate::plot::time_svg(&TimeFigure {
         title: if relaxed {
             format!("{title} (control bounds relaxed)")
         } else {
@@ -260,7 +260,7 @@ pub fn training_scatter_svg(
     margin: f64,
     samples: &[([f64; 4], i8)],
 ) -> Result<String, PlotError> {
-    crate::report::plot::scatter_svg(&scatter_figure(title, reference, disks, margin, samples))
+    crate::plot::scatter_svg(&scatter_figure(title, reference, disks, margin, samples))
 }
 
 fn scatter_figure(
@@ -321,7 +321,7 @@ pub fn training_scatter_with_boundary_svg(
         add((d.center[0] + d.radius, d.center[1] + d.radius));
     }
     if x.0 > x.1 || surfaces.is_empty() {
-        return crate::report::plot::scatter_svg(&fig);
+        return crate::plot::scatter_svg(&fig);
     }
     let pad = 0.1 * (x.1 - x.0).max(y.1 - y.0);
     let (x, y) = ((x.0 - pad, x.1 + pad), (y.0 - pad, y.1 + pad));
@@ -368,5 +368,5 @@ pub fn training_scatter_with_boundary_svg(
         label: label.to_owned(),
         lines: pieces,
     });
-    crate::report::plot::scatter_svg(&fig)
+    crate::plot::scatter_svg(&fig)
 }

@@ -883,7 +883,7 @@ pub fn montecarlo_svg(
                 let points: Vec<(f64, f64)> =
                     t.steps.iter().map(|s| (s.state[0], s.state[1])).collect();
                 let failed = t.infeasible_at.is_some() || t.min_clearance < -COLLISION_TOLERANCE;
-                crate::report::plot::Path {
+                crate::plot::Path {
                     label: c.name.clone(),
                     failed_at: if failed { points.last().copied() } else { None },
                     points,
@@ -897,7 +897,7 @@ pub fn montecarlo_svg(
             .first()
             .map(|_| [-2.0, 52.0, -2.0, 52.0])
             .unwrap_or_default();
-        let svg = crate::report::plot::map_svg(&crate::report::plot::MapFigure {
+        let svg = crate::plot::map_svg(&crate::plot::MapFigure {
             title: format!("episode {} (seed {})", ep.index, ep.seed),
             disks: crate::systems::unicycle::figures::scenario_disks(&map, &sensed),
             paths,
@@ -913,7 +913,7 @@ pub fn montecarlo_svg(
     Ok(grid_svg(&tiles, 3))
 }
 
-/// Places SVG documents (as made by [`crate::report::plot`]) in a grid of `cols` columns.
+/// Places SVG documents (as made by [`crate::plot`]) in a grid of `cols` columns.
 fn grid_svg(tiles: &[String], cols: usize) -> String {
     let size = |svg: &str, attr: &str| -> f64 {
         let key = format!("{attr}=\"");

@@ -4,7 +4,7 @@
 
 use std::fmt::Write as _;
 
-use crate::report::plot::Dash;
+use crate::plot::Dash;
 use crate::report::reproduce::render::csv_table;
 use crate::report::reproduce::section::{
     Block, Cell, Claim, Figure, OURS, PaperContext, ReportError, Section, Verdict, fact, heading,
