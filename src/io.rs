@@ -312,6 +312,28 @@ pub fn parse_shard(s: &str) -> Result<Shard, String> {
     Ok(Shard { index, count })
 }
 
+/// Rows as CSV under `header` (cells with a comma or quote quoted).
+pub fn csv_table(header: &[&str], rows: &[Vec<String>]) -> String {
+    let quote = |c: &str| {
+        if c.contains(',') || c.contains('"') {
+            format!("\"{}\"", c.replace('"', "\"\""))
+        } else {
+            c.to_owned()
+        }
+    };
+    let mut s = header
+        .iter()
+        .map(|h| quote(h))
+        .collect::<Vec<_>>()
+        .join(",");
+    s.push('\n');
+    for r in rows {
+        s.push_str(&r.iter().map(|c| quote(c)).collect::<Vec<_>>().join(","));
+        s.push('\n');
+    }
+    s
+}
+
 /// Parses CSV text with exactly the columns `header` (in order) of finite
 /// numbers, at most [`MAX_CSV_ROWS`] rows.
 pub fn parse_numeric_csv(

@@ -43,6 +43,7 @@ pub mod api;
 pub mod core;
 pub mod io;
 pub mod learn;
+pub mod paper;
 pub mod plot;
 pub mod report;
 pub mod systems;

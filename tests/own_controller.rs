@@ -7,7 +7,7 @@
 use feasible::api::Model;
 use feasible::core::learned::MAX_FEATURES;
 use feasible::systems::unicycle::model::{learned_rows_at, model_features};
-use feasible::systems::unicycle::plant::RobotObstacle;
+use feasible::systems::unicycle::obstacle::RobotObstacle;
 use feasible::systems::unicycle::scenario::ObstacleType;
 use feasible::systems::unicycle::scenario::type_disks_at;
 use feasible::systems::unicycle::unicycle_exact_step;

@@ -22,8 +22,8 @@ use std::sync::Arc;
 use crate::core::controller::ControlError;
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Label;
-use crate::learn::feedback::LearnError;
 use crate::learn::problem::{LearningProblem, check_horizon, label_all};
+use crate::learn::settings::LearnError;
 
 /// One labelling call of a feedback loop: states, horizon, surfaces.
 #[derive(Clone, Copy, Debug)]

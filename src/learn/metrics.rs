@@ -10,9 +10,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Label;
-use crate::learn::feedback::{IterationRow, LearnError, LearnSettings, seed_for};
 use crate::learn::labeller::Via;
 use crate::learn::problem::{LearningProblem, Region, inside_surfaces, sample_many};
+use crate::learn::settings::{IterationRow, LearnError, LearnSettings, seed_for};
 
 /// A rate with the count behind it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

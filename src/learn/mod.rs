@@ -14,6 +14,7 @@ pub mod labeller;
 pub mod metrics;
 pub mod model;
 pub mod problem;
+pub mod settings;
 pub mod svm;
 
 pub use feedback::{

@@ -19,7 +19,7 @@ use serde::de::DeserializeOwned;
 use thiserror::Error;
 
 use crate::api::{AppError, Model, SystemScenario};
-use crate::report::reproduce::PaperExperiments;
+use crate::paper::PaperExperiments;
 
 pub mod acc;
 pub mod car;
@@ -216,6 +216,12 @@ pub enum ScenarioError {
         /// The system expected.
         expected: &'static str,
     },
+}
+
+impl From<ScenarioError> for crate::paper::ReportError {
+    fn from(e: ScenarioError) -> Self {
+        crate::paper::ReportError::System(Box::new(e))
+    }
 }
 
 /// Levenshtein distance, for "did you mean".

@@ -16,15 +16,14 @@
 //!
 //! The report opens with its verdict: one row per claim of the paper with
 //! the paper's figure, ours and a word computed from the measured counts
-//! ([`Verdict`]; the rules are in the report's glossary, [`verdict`]), then
+//! ([`Verdict`]; the rules are in the report's glossary, [`crate::paper::verdict`]), then
 //! our additions.
 //!
-//! - [`section`]: what an experiment returns and runs with;
-//! - [`verdict`]: the verdict and large-gap rules;
-//! - [`study`]: a training study and its tables;
-//! - [`render`]: the document to HTML, Markdown and CSV;
-//! - [`page`]: the report's own parts (verdict, contents, glossary, figures,
-//!   timing, settings) around the sections.
+//! What an experiment returns and runs with, the verdict rules and the
+//! training studies are the shared vocabulary of [`crate::paper`] (below the
+//! systems); here live only the report's own parts: `page` (verdict,
+//! contents, glossary, figures, timing, settings around the sections) and
+//! `render` (the document to HTML and Markdown).
 
 use std::cell::RefCell;
 use std::fmt::Write as _;
@@ -33,21 +32,14 @@ use std::time::Instant;
 use crate::io::RunFolder;
 use crate::systems::SYSTEMS;
 
-pub mod page;
-pub mod render;
-pub mod section;
-pub mod study;
-pub mod verdict;
+mod page;
+mod render;
 
-pub use section::{
-    Block, Cell, Claim, Figure, GlossaryEntry, PaperContext, PaperExperiments, ReportError,
-    ReproduceOptions, Section, SettingsItem, StageTime, Verdict,
-};
-pub use study::{PaperTable, Study};
-pub use verdict::fmt_rate;
+pub use crate::paper::section::{Claim, ReportError, ReproduceOptions, StageTime, Verdict};
+pub use crate::paper::verdict::fmt_rate;
 
-use render::csv_table;
-use section::{Stages, fact};
+use crate::io::csv_table;
+use crate::paper::section::{Figure, PaperContext, Section, Stages, fact};
 
 /// Everything `reproduce` measured.
 #[derive(Clone, Debug)]

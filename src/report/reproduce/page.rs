@@ -4,12 +4,12 @@
 //! in by rank), the figures by group, the time per stage and the settings.
 
 use super::Reproduction;
-use super::section::{
+use crate::paper::section::{
     Block, Cell, Claim, GlossaryEntry, Section, SettingsItem, cell, gap_cell, heading, para, table,
     text_table, verdict_cell,
 };
-use super::study::{and_list, seeds_text};
-use super::verdict::{RUNS_GAP, SHARE_GAP, VERDICT_RULES, VERDICT_RULES_END};
+use crate::paper::study::{and_list, seeds_text};
+use crate::paper::verdict::{RUNS_GAP, SHARE_GAP, VERDICT_RULES, VERDICT_RULES_END};
 
 /// The document: title, verdict, contents, glossary, the sections in order,
 /// figures, time per stage, settings.

@@ -1,32 +1,10 @@
 //! The report's one document model ([`Block`]s) rendered to a
 //! self-contained HTML page (inline SVG, no scripts, no network) and its
-//! Markdown twin, and tables to CSV.
+//! Markdown twin.
 
 use std::fmt::Write as _;
 
-use super::section::{Block, Figure};
-
-/// Rows as CSV under `header` (cells with a comma or quote quoted).
-pub fn csv_table(header: &[&str], rows: &[Vec<String>]) -> String {
-    let quote = |c: &str| {
-        if c.contains(',') || c.contains('"') {
-            format!("\"{}\"", c.replace('"', "\"\""))
-        } else {
-            c.to_owned()
-        }
-    };
-    let mut s = header
-        .iter()
-        .map(|h| quote(h))
-        .collect::<Vec<_>>()
-        .join(",");
-    s.push('\n');
-    for r in rows {
-        s.push_str(&r.iter().map(|c| quote(c)).collect::<Vec<_>>().join(","));
-        s.push('\n');
-    }
-    s
-}
+use crate::paper::section::{Block, Figure};
 
 fn html_escape(s: &str) -> String {
     s.replace('&', "&amp;")

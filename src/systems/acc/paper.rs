@@ -9,12 +9,12 @@ use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::model::{ModelMeta, model_file};
-use feasible::plot::thousands;
-use feasible::report::reproduce::section::{
+use feasible::paper::section::{
     Block, Claim, Figure, OURS, PaperContext, PaperExperiments, ReportError, Section, Verdict,
     fact, heading, para,
 };
-use feasible::report::reproduce::study::{Study, iteration_block, scaled, train_timed};
+use feasible::paper::study::{Study, iteration_block, scaled, train_timed};
+use feasible::plot::thousands;
 use feasible::systems::scenario_text;
 use serde::Serialize;
 

@@ -14,9 +14,11 @@ use crate::learn::feedback::{Combine, IterationRow, LearnSettings, Trained};
 use crate::learn::metrics::Evaluation;
 use crate::learn::model::{ModelError, ModelFile, ModelMeta, SurfaceRecord, model_file, read_text};
 use crate::learn::problem::{LearningProblem, Region, Situation};
-use crate::systems::car::plant::{CarFeatures, CarPlant, MovingDisk};
+use crate::systems::car::features::FEATURES;
+use crate::systems::car::features::{CarFeatures, MovingDisk};
+use crate::systems::car::plant::CarPlant;
 use crate::systems::car::rows::ConstantVelocity;
-use crate::systems::car::scenario::{DrivingScenario, FEATURES};
+use crate::systems::car::scenario::DrivingScenario;
 use crate::systems::unicycle::learning::uniform;
 use crate::systems::{model_file_features, model_system};
 
@@ -257,7 +259,7 @@ pub fn load_car_model(path: &str, needed: &str) -> Result<CarModel, ModelError> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::systems::car::plant::CAR_FEATURE_NAMES;
+    use crate::systems::car::features::CAR_FEATURE_NAMES;
 
     fn legacy(surfaces: serde_json::Value) -> String {
         let m = serde_json::json!({"count": 0, "of": 1, "value": 0.0});

@@ -14,6 +14,7 @@
 //! - [`paper`]: its experiment of `feasible reproduce` (Fig. 8).
 //! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]).
 
+pub mod features;
 pub mod learning;
 pub mod paper;
 pub mod plant;
@@ -22,8 +23,9 @@ pub mod run;
 pub mod scenario;
 pub mod system;
 
+pub use features::{CAR_FEATURE_NAMES, CAR_POLAR_NAMES, CarFeatures, MovingDisk};
 pub use learning::{CarLearning, CarModel, CarType, car_model_file, load_car_model};
-pub use plant::{CAR_FEATURE_NAMES, CAR_POLAR_NAMES, CarFeatures, CarPlant, MovingDisk};
+pub use plant::CarPlant;
 pub use rows::{ConstantVelocity, Motion, ObstacleState, edge_rows, moving_disk_row};
 pub use run::{OvertakingReport, run_overtaking, simulate_overtaking};
 pub use scenario::DrivingScenario;

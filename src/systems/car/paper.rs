@@ -11,16 +11,16 @@ use serde::Serialize;
 use crate::core::learned::Hypersurface;
 use crate::io::IoError;
 use crate::learn::IterationRow;
-use crate::plot::thousands;
-use crate::report::reproduce::section::{
+use crate::paper::section::{
     Block, Claim, Figure, GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section,
     SettingsItem, Verdict, cell, fact, heading, para, table,
 };
-use crate::report::reproduce::study::{
+use crate::paper::study::{
     PAPER_FEATURES, Study, combine_text, coverage_claim, features_phrase, file_stem,
     iteration_block, keys, scaled, suffix, train_timed, yes_no,
 };
-use crate::report::reproduce::verdict::{fmt_rate, gap_note, measured};
+use crate::paper::verdict::{fmt_rate, gap_note, measured};
+use crate::plot::thousands;
 use crate::systems::car::run::{CarRunError, OVERTAKING_FILES};
 use crate::systems::car::{
     CarFeatures, CarLearning, DrivingScenario, OvertakingReport, car_model_file, run_overtaking,

@@ -13,7 +13,8 @@ use crate::core::simulate::{
 };
 use crate::io::{create_dir, write_atomic};
 use crate::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
-use crate::systems::car::plant::{CarPlant, MovingDisk};
+use crate::systems::car::features::MovingDisk;
+use crate::systems::car::plant::CarPlant;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::car::scenario::DrivingScenario;
 use crate::systems::unicycle::Unicycle;

@@ -9,13 +9,10 @@ use serde::{Deserialize, Serialize};
 use crate::learn::feedback::{Combine, IterationCounts, LearnSettings};
 
 use crate::learn::svm::SvmParams;
-use crate::systems::car::plant::CarFeatures;
+use crate::systems::car::features::CarFeatures;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::unicycle::RobotLimits;
 use crate::systems::{ScenarioError, parse_toml, scenario_text};
-
-/// Number of learned features `z = (x - xo, y - yo, vx - vxo, vy - vyo, θ)`.
-pub const FEATURES: usize = 5;
 
 /// The road: `lanes` lanes of `lane_width` from `right_edge` leftwards.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -11,8 +11,8 @@ use crate::api::{
 use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
 use crate::learn::problem::{LearningProblem, Region};
+use crate::systems::car::features::CarFeatures;
 use crate::systems::car::learning::{CarLearning, CarType, car_model_file, load_car_model};
-use crate::systems::car::plant::CarFeatures;
 use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};
 use crate::systems::car::scenario::DrivingScenario;
 use crate::systems::unicycle::Unicycle;

@@ -12,7 +12,7 @@ use crate::core::controller::RowError;
 use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES};
 use crate::core::system::Scalar;
 use crate::systems::unicycle::dynamics::RobotState;
-use crate::systems::unicycle::plant::RobotObstacle;
+use crate::systems::unicycle::obstacle::RobotObstacle;
 
 /// Length scale `k` of the inverse-distance features `k / d` (m).
 pub const POLAR_LENGTH_SCALE: f64 = 10.0;

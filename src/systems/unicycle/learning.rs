@@ -15,7 +15,8 @@ use crate::learn::problem::{LearningProblem, Region, Situation};
 use crate::systems::ScenarioError;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
-use crate::systems::unicycle::plant::{RobotObstacle, RobotPlant};
+use crate::systems::unicycle::obstacle::RobotObstacle;
+use crate::systems::unicycle::plant::RobotPlant;
 use crate::systems::unicycle::rows::ActiveDisk;
 use crate::systems::unicycle::scenario::{Scenario, TrainingSpec, type_disks_at};
 

@@ -22,6 +22,7 @@ pub mod figures;
 pub mod learning;
 pub mod model;
 pub mod montecarlo;
+pub mod obstacle;
 pub mod paper;
 pub mod plant;
 pub mod rows;
@@ -33,7 +34,8 @@ pub mod system;
 pub use dynamics::{RobotControl, RobotState, Unicycle, unicycle_exact_step};
 pub use features::{POLAR_LENGTH_SCALE, RobotFeatures, learned_row, learned_rows};
 pub use learning::RobotLearning;
-pub use plant::{ControllerSettings, Gains, RobotLimits, RobotObstacle, RobotPlant};
+pub use obstacle::RobotObstacle;
+pub use plant::{ControllerSettings, Gains, RobotLimits, RobotPlant};
 pub use rows::{ActiveDisk, ClfRows, braking_row, circle_row, detour_heading, speed_rows};
 pub use run::{
     RobotRun, RunSpec, TypeConstraint, simulate, simulate_with_settings, trajectory_csv,

@@ -9,7 +9,7 @@ use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::features::learned_row;
 use crate::systems::unicycle::learning::RobotLearning;
-use crate::systems::unicycle::plant::RobotObstacle;
+use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::run::TypeConstraint;
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
 use crate::systems::{ScenarioError, model_system};

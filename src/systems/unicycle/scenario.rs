@@ -10,7 +10,8 @@
 use crate::learn::LearnSettings;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
-use crate::systems::unicycle::plant::{ControllerSettings, Gains, RobotLimits, RobotObstacle};
+use crate::systems::unicycle::obstacle::RobotObstacle;
+use crate::systems::unicycle::plant::{ControllerSettings, Gains, RobotLimits};
 use crate::systems::unicycle::rows::ActiveDisk;
 use crate::systems::{Checker, ScenarioError, parse_toml, scenario_text};
 use serde::{Deserialize, Serialize};

@@ -8,7 +8,7 @@ use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::core::simulate::Sensing;
-use crate::systems::unicycle::plant::RobotObstacle;
+use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::scenario::SensorSettings;
 
 /// Euclidean distance from point `c` to the segment `[p, q]`.

@@ -27,7 +27,7 @@ use crate::systems::unicycle::model::{
     training_setup, uncovered,
 };
 use crate::systems::unicycle::montecarlo as mc;
-use crate::systems::unicycle::plant::RobotObstacle;
+use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::run::{RobotRun, RunSpec, TypeConstraint, simulate, trajectory_csv};
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
 use crate::systems::{Implied, SystemEntry, model_file_features};

@@ -4,14 +4,14 @@
 
 use std::fmt::Write as _;
 
-use crate::plot::Dash;
-use crate::report::reproduce::render::csv_table;
-use crate::report::reproduce::section::{
+use crate::io::csv_table;
+use crate::paper::section::{
     Block, Cell, Claim, Figure, OURS, PaperContext, ReportError, Section, Verdict, fact, heading,
     para, table,
 };
-use crate::report::reproduce::study::{features_phrase, one_seed, seeds_text, suffix};
-use crate::report::reproduce::verdict::gap_note;
+use crate::paper::study::{features_phrase, one_seed, seeds_text, suffix};
+use crate::paper::verdict::gap_note;
+use crate::plot::Dash;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::{
     ControllerRuns, LabelledRun, comparison_map_svg, controls_svg, runs_map_svg,

@@ -4,10 +4,10 @@
 
 use serde::Serialize;
 
-use crate::report::reproduce::section::{
+use crate::paper::section::{
     Block, Claim, Figure, PaperContext, ReportError, ReproduceOptions, Verdict, para,
 };
-use crate::report::reproduce::study::one_seed;
+use crate::paper::study::one_seed;
 use crate::systems::unicycle::figures::{
     ControllerRuns, LabelledRun, comparison_map_svg, controls_svg,
 };

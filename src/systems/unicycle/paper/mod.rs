@@ -5,10 +5,10 @@
 //! [`RobotFeatures::default_for`]. The registry row's `paper` field is
 //! [`EXPERIMENTS`].
 
-use crate::report::reproduce::section::{
+use crate::paper::section::{
     GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section, SettingsItem,
 };
-use crate::report::reproduce::study::{keys, suffix};
+use crate::paper::study::{keys, suffix};
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::run::COLLISION_TOLERANCE;
 use crate::systems::unicycle::scenario::Scenario;

@@ -6,8 +6,8 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
-use crate::report::reproduce::section::{Block, Verdict, cell, gap_cell, table, verdict_cell};
-use crate::report::reproduce::verdict::RUNS_GAP;
+use crate::paper::section::{Block, Verdict, cell, gap_cell, table, verdict_cell};
+use crate::paper::verdict::RUNS_GAP;
 use crate::systems::unicycle::run::{COLLISION_TOLERANCE, RobotRun};
 use crate::systems::unicycle::scenario::Scenario;
 

@@ -5,17 +5,15 @@
 use std::fmt::Write as _;
 
 use crate::learn::{LearnSettings, Trained, format_table};
-use crate::report::reproduce::section::{
+use crate::paper::section::{
     Block, Claim, Figure, OURS, PaperContext, ReportError, Section, cell, fact, gap_cell, heading,
     para, table,
 };
-use crate::report::reproduce::study::{
+use crate::paper::study::{
     PaperTable, Study, comparison_block, comparison_csv, coverage_claim, features_phrase, scaled,
     suffix, train_timed,
 };
-use crate::report::reproduce::verdict::{
-    compare_rate, compare_share, gap_note, measured, rate_gap, share_gap,
-};
+use crate::paper::verdict::{compare_rate, compare_share, gap_note, measured, rate_gap, share_gap};
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::training_scatter_with_boundary_svg;
 use crate::systems::unicycle::learning::RobotLearning;

@@ -4,9 +4,8 @@
 //! and the [`PaperContext`] (options, run folder, console stages).
 //!
 //! A system takes part in the reproduction through its registry row's
-//! [`crate::systems::SystemEntry::paper`] ([`PaperExperiments`]); the report
-//! layer assembles the sections of every row in registry order. Nothing here
-//! names a system, so this module can move below `systems` in one step.
+//! `paper` field ([`PaperExperiments`]); the report layer assembles the
+//! sections of every row in registry order. Nothing here names a system.
 
 use std::cell::RefCell;
 use std::path::PathBuf;
@@ -21,14 +20,10 @@ use crate::io::{IoError, RunFolder};
 use crate::learn::LearnError;
 use crate::learn::model::ModelError;
 use crate::plot::PlotError;
-use crate::systems::ScenarioError;
 
 /// Errors of `reproduce`.
 #[derive(Debug, Error)]
 pub enum ReportError {
-    /// Loading a built-in scenario.
-    #[error(transparent)]
-    Scenario(#[from] ScenarioError),
     /// Training.
     #[error(transparent)]
     Learn(#[from] LearnError),
@@ -47,8 +42,9 @@ pub enum ReportError {
     /// A barrier of an experiment.
     #[error(transparent)]
     Hocbf(#[from] HocbfError),
-    /// A system's own error (an overtaking run, a safe-set figure, ...);
-    /// systems convert theirs with a `From` impl beside their experiments.
+    /// A system's own error (loading a built-in scenario, an overtaking
+    /// run, a safe-set figure, ...); systems convert theirs with a `From`
+    /// impl beside their experiments.
     #[error(transparent)]
     System(Box<dyn std::error::Error + Send + Sync>),
     /// JSON encoding.

@@ -14,7 +14,8 @@ use crate::learn::{
 };
 use crate::plot::thousands;
 
-use super::render::csv_table;
+use crate::io::csv_table;
+
 use super::section::{Block, Cell, Claim, OURS, ReproduceOptions, cell, gap_cell, table};
 use super::verdict::{counts, fmt_rate, measured, rate_gap, share_gap};
 
