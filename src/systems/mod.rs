@@ -494,6 +494,38 @@ impl Checker<'_> {
         }
     }
 
+    /// `Ok` when `holds`, else the error for `field` = `value`.
+    pub fn require(
+        &self,
+        holds: bool,
+        field: &str,
+        value: impl std::fmt::Display,
+        expected: &str,
+    ) -> Result<(), ScenarioError> {
+        if holds {
+            Ok(())
+        } else {
+            Err(self.invalid(field, value, expected))
+        }
+    }
+
+    /// Finite and within `[low, high]` (`expected` says so in words).
+    pub fn within(
+        &self,
+        field: &str,
+        v: f64,
+        [low, high]: [f64; 2],
+        expected: &str,
+    ) -> Result<(), ScenarioError> {
+        self.finite(field, v)?;
+        self.require((low..=high).contains(&v), field, v, expected)
+    }
+
+    /// A count of at least `min`.
+    pub fn at_least(&self, field: &str, n: usize, min: usize) -> Result<(), ScenarioError> {
+        self.require(n >= min, field, n, &format!("at least {min}"))
+    }
+
     /// `check` on each `(names[i], values[i])`.
     pub fn each(
         &self,

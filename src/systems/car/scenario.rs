@@ -12,7 +12,7 @@ use crate::learn::svm::SvmParams;
 use crate::systems::car::features::CarFeatures;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::unicycle::RobotLimits;
-use crate::systems::{ScenarioError, parse_toml, scenario_text};
+use crate::systems::{Checker, ScenarioError, parse_toml, scenario_text};
 
 /// The road: `lanes` lanes of `lane_width` from `right_edge` leftwards.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -291,255 +291,231 @@ impl DrivingScenario {
 
     /// Checks every number; errors name the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let bad = |field: &str, value: String, expected: &str| ScenarioError::Invalid {
-            source_name: self.source_name.clone(),
-            field: field.to_owned(),
-            value,
-            expected: expected.to_owned(),
+        let ck = Checker {
+            source_name: &self.source_name,
         };
-        let positive = |field: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, v.to_string(), "a positive finite number"))
-            }
-        };
-        let finite = |field: &str, v: &[f64]| {
-            if v.iter().all(|x| x.is_finite()) {
-                Ok(())
-            } else {
-                Err(bad(field, format!("{v:?}"), "finite numbers"))
-            }
-        };
-        let range = |field: &str, r: [f64; 2]| {
-            if r[0].is_finite() && r[1].is_finite() && r[0] <= r[1] {
-                Ok(())
-            } else {
-                Err(bad(
-                    field,
-                    format!("{r:?}"),
-                    "[lo, hi] with lo <= hi, finite",
-                ))
-            }
-        };
-        positive("dt", self.dt)?;
-        positive("t_f", self.t_f)?;
-        if self.t_f < self.dt {
-            return Err(bad("t_f", self.t_f.to_string(), "at least dt"));
-        }
+        ck.positive("dt", self.dt)?;
+        ck.positive("t_f", self.t_f)?;
+        ck.require(self.t_f >= self.dt, "t_f", self.t_f, "at least dt")?;
         for (i, &t) in self.snapshots.iter().enumerate() {
-            if !(t.is_finite() && (0.0..=self.t_f).contains(&t)) {
-                return Err(bad(
-                    &format!("snapshots[{i}]"),
-                    t.to_string(),
-                    "a time in [0, t_f]",
-                ));
-            }
+            ck.within(
+                &format!("snapshots[{i}]"),
+                t,
+                [0.0, self.t_f],
+                "a time in [0, t_f]",
+            )?;
         }
+        self.validate_road_and_ego(&ck)?;
+        self.validate_gains(&ck)?;
+        self.validate_other(&ck)?;
+        self.validate_lane_change(&ck)?;
+        self.validate_training(&ck)
+    }
+
+    fn validate_road_and_ego(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let r = &self.road;
-        positive("road.lane_width", r.lane_width)?;
-        if r.lanes < 2 {
-            return Err(bad("road.lanes", r.lanes.to_string(), "at least 2"));
-        }
-        finite("road.right_edge", &[r.right_edge])?;
-        positive("road.ego_half_width", r.ego_half_width)?;
-        if 2.0 * r.ego_half_width >= r.lane_width {
-            return Err(bad(
-                "road.ego_half_width",
-                r.ego_half_width.to_string(),
-                "less than half the lane width",
-            ));
-        }
-        finite("ego.start", &self.ego.start)?;
+        ck.positive("road.lane_width", r.lane_width)?;
+        ck.at_least("road.lanes", r.lanes, 2)?;
+        ck.finite("road.right_edge", r.right_edge)?;
+        ck.positive("road.ego_half_width", r.ego_half_width)?;
+        ck.require(
+            2.0 * r.ego_half_width < r.lane_width,
+            "road.ego_half_width",
+            r.ego_half_width,
+            "less than half the lane width",
+        )?;
+        ck.all_finite("ego.start", &self.ego.start)?;
         let (lo, hi) = r.ego_band();
-        if !(lo..=hi).contains(&self.ego.start[1]) {
-            return Err(bad(
-                "ego.start",
-                format!("{:?}", self.ego.start),
-                "y within the road (edges minus the ego half-width)",
-            ));
-        }
-        positive("ego.length", self.ego.length)?;
-        positive("ego.width", self.ego.width)?;
+        let start = format!("{:?}", self.ego.start);
+        ck.require(
+            (lo..=hi).contains(&self.ego.start[1]),
+            "ego.start",
+            &start,
+            "y within the road (edges minus the ego half-width)",
+        )?;
+        ck.positive("ego.length", self.ego.length)?;
+        ck.positive("ego.width", self.ego.width)?;
         let l = &self.limits;
-        positive("limits.u1_max", l.u1_max)?;
-        positive("limits.u2_max", l.u2_max)?;
-        finite("limits.v_min", &[l.v_min])?;
-        positive("limits.v_max", l.v_max)?;
-        if l.v_min < 0.0 || l.v_min >= l.v_max {
-            return Err(bad("limits.v_min", l.v_min.to_string(), "in [0, v_max)"));
-        }
-        if !(l.v_min..=l.v_max).contains(&self.ego.start[3]) {
-            return Err(bad(
-                "ego.start",
-                format!("{:?}", self.ego.start),
-                "v within [v_min, v_max]",
-            ));
-        }
-        if !(self.ego.v_desired.is_finite() && (l.v_min..=l.v_max).contains(&self.ego.v_desired)) {
-            return Err(bad(
-                "ego.v_desired",
-                self.ego.v_desired.to_string(),
-                "within [v_min, v_max]",
-            ));
-        }
+        ck.positive("limits.u1_max", l.u1_max)?;
+        ck.positive("limits.u2_max", l.u2_max)?;
+        ck.positive("limits.v_max", l.v_max)?;
+        ck.finite("limits.v_min", l.v_min)?;
+        ck.require(
+            l.v_min >= 0.0 && l.v_min < l.v_max,
+            "limits.v_min",
+            l.v_min,
+            "in [0, v_max)",
+        )?;
+        ck.require(
+            (l.v_min..=l.v_max).contains(&self.ego.start[3]),
+            "ego.start",
+            &start,
+            "v within [v_min, v_max]",
+        )?;
+        ck.within(
+            "ego.v_desired",
+            self.ego.v_desired,
+            [l.v_min, l.v_max],
+            "within [v_min, v_max]",
+        )
+    }
+
+    fn validate_gains(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let g = &self.gains;
-        positive("gains.p1", g.p1)?;
-        positive("gains.p2", g.p2)?;
-        positive("gains.edge_p1", g.edge_p1)?;
-        positive("gains.edge_p2", g.edge_p2)?;
-        positive("gains.pv", g.pv)?;
-        positive("gains.clf_eps", g.clf_eps)?;
-        positive("gains.heading_scale", g.heading_scale)?;
-        positive("gains.speed_scale", g.speed_scale)?;
-        positive("gains.p_h", g.p_h)?;
-        positive("gains.soft_weight", g.soft_weight)?;
+        for (field, v) in [
+            ("gains.p1", g.p1),
+            ("gains.p2", g.p2),
+            ("gains.edge_p1", g.edge_p1),
+            ("gains.edge_p2", g.edge_p2),
+            ("gains.pv", g.pv),
+            ("gains.clf_eps", g.clf_eps),
+            ("gains.heading_scale", g.heading_scale),
+            ("gains.speed_scale", g.speed_scale),
+            ("gains.p_h", g.p_h),
+            ("gains.soft_weight", g.soft_weight),
+        ] {
+            ck.positive(field, v)?;
+        }
         // The class-K gains act through one zero-order-hold step (see the robot's rule).
         let p_max = [g.p1, g.p2, g.edge_p1, g.edge_p2, g.pv, g.p_h]
             .into_iter()
             .fold(0.0, f64::max);
-        if self.dt * p_max > 1.0 {
-            return Err(bad(
-                "dt",
-                self.dt.to_string(),
-                &format!("at most 1 / (largest barrier gain) = {:.4} s", 1.0 / p_max),
-            ));
-        }
+        ck.require(
+            self.dt * p_max <= 1.0,
+            "dt",
+            self.dt,
+            &format!("at most 1 / (largest barrier gain) = {:.4} s", 1.0 / p_max),
+        )
+    }
+
+    fn validate_other(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let o = &self.other;
-        finite("other.start", &o.start)?;
-        finite("other.velocity", &o.velocity)?;
-        positive("other.disk_radius", o.disk_radius)?;
-        positive("other.safe_distance", o.safe_distance)?;
-        positive("other.length", o.length)?;
-        positive("other.width", o.width)?;
+        ck.all_finite("other.start", &o.start)?;
+        ck.all_finite("other.velocity", &o.velocity)?;
+        ck.positive("other.disk_radius", o.disk_radius)?;
+        ck.positive("other.safe_distance", o.safe_distance)?;
+        ck.positive("other.length", o.length)?;
+        ck.positive("other.width", o.width)?;
         let d0 = (self.ego.start[0] - o.start[0]).hypot(self.ego.start[1] - o.start[1]);
-        if d0 <= o.safe_distance {
-            return Err(bad(
-                "other.start",
-                format!("{:?}", o.start),
-                "outside the safe distance of the ego start",
-            ));
-        }
+        ck.require(
+            d0 > o.safe_distance,
+            "other.start",
+            format!("{:?}", o.start),
+            "outside the safe distance of the ego start",
+        )
+    }
+
+    fn validate_lane_change(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let lc = &self.lane_change;
-        if lc.ego_lane >= r.lanes {
-            return Err(bad(
-                "lane_change.ego_lane",
-                lc.ego_lane.to_string(),
-                "a lane index below road.lanes",
-            ));
-        }
-        if lc.passing_lane >= r.lanes || lc.passing_lane == lc.ego_lane {
-            return Err(bad(
-                "lane_change.passing_lane",
-                lc.passing_lane.to_string(),
-                "a lane index below road.lanes, not the ego lane",
-            ));
-        }
-        finite("lane_change.pass_margin", &[lc.pass_margin])?;
-        positive("lane_change.trigger_gap", lc.trigger_gap)?;
-        positive("lane_change.k_lat", lc.k_lat)?;
-        positive("lane_change.theta_max", lc.theta_max)?;
-        if lc.theta_max >= std::f64::consts::FRAC_PI_2 {
-            return Err(bad(
-                "lane_change.theta_max",
-                lc.theta_max.to_string(),
-                "below pi/2",
-            ));
-        }
+        let lanes = self.road.lanes;
+        ck.require(
+            lc.ego_lane < lanes,
+            "lane_change.ego_lane",
+            lc.ego_lane,
+            "a lane index below road.lanes",
+        )?;
+        ck.require(
+            lc.passing_lane < lanes && lc.passing_lane != lc.ego_lane,
+            "lane_change.passing_lane",
+            lc.passing_lane,
+            "a lane index below road.lanes, not the ego lane",
+        )?;
+        ck.finite("lane_change.pass_margin", lc.pass_margin)?;
+        ck.positive("lane_change.trigger_gap", lc.trigger_gap)?;
+        ck.positive("lane_change.k_lat", lc.k_lat)?;
+        ck.positive("lane_change.theta_max", lc.theta_max)?;
+        ck.require(
+            lc.theta_max < std::f64::consts::FRAC_PI_2,
+            "lane_change.theta_max",
+            lc.theta_max,
+            "below pi/2",
+        )
+    }
+
+    fn validate_training(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let t = &self.training;
-        crate::systems::Checker {
-            source_name: &self.source_name,
-        }
-        .horizon("training.horizon", t.horizon)?;
-        range("training.dx", t.dx)?;
-        range("training.generalization_dx", t.generalization_dx)?;
-        range("training.y", t.y)?;
-        range("training.theta", t.theta)?;
-        range("training.speed", t.speed)?;
-        range("training.relative_speed", t.relative_speed)?;
-        if t.speed[0] < l.v_min || t.speed[1] > l.v_max {
-            return Err(bad(
-                "training.speed",
-                format!("{:?}", t.speed),
-                "within [v_min, v_max]",
-            ));
-        }
-        if t.relative_speed[0] < 0.0 {
-            return Err(bad(
-                "training.relative_speed",
-                format!("{:?}", t.relative_speed),
-                "non-negative",
-            ));
-        }
-        if !(t.eps.is_finite() && t.eps > 0.0 && t.eps < 1.0) {
-            return Err(bad("training.eps", t.eps.to_string(), "in (0, 1)"));
-        }
-        if t.max_iterations == 0 {
-            return Err(bad("training.max_iterations", "0".into(), "at least 1"));
-        }
-        if t.test_samples == 0 {
-            return Err(bad("training.test_samples", "0".into(), "at least 1"));
-        }
-        if t.generalization_samples == 0 {
-            return Err(bad(
-                "training.generalization_samples",
-                "0".into(),
-                "at least 1",
-            ));
-        }
-        if t.schedule.is_empty() {
-            return Err(bad(
-                "training.schedule",
-                "[]".into(),
-                "at least one iteration",
-            ));
-        }
+        let l = &self.limits;
+        ck.horizon("training.horizon", t.horizon)?;
+        ck.interval("training.dx", t.dx)?;
+        ck.interval("training.generalization_dx", t.generalization_dx)?;
+        ck.interval("training.y", t.y)?;
+        ck.interval("training.theta", t.theta)?;
+        ck.interval("training.speed", t.speed)?;
+        ck.interval("training.relative_speed", t.relative_speed)?;
+        ck.require(
+            t.speed[0] >= l.v_min && t.speed[1] <= l.v_max,
+            "training.speed",
+            format!("{:?}", t.speed),
+            "within [v_min, v_max]",
+        )?;
+        ck.require(
+            t.relative_speed[0] >= 0.0,
+            "training.relative_speed",
+            format!("{:?}", t.relative_speed),
+            "non-negative",
+        )?;
+        ck.finite("training.eps", t.eps)?;
+        ck.require(
+            t.eps > 0.0 && t.eps < 1.0,
+            "training.eps",
+            t.eps,
+            "in (0, 1)",
+        )?;
+        ck.at_least("training.max_iterations", t.max_iterations, 1)?;
+        ck.at_least("training.test_samples", t.test_samples, 1)?;
+        ck.at_least(
+            "training.generalization_samples",
+            t.generalization_samples,
+            1,
+        )?;
+        ck.require(
+            !t.schedule.is_empty(),
+            "training.schedule",
+            "[]",
+            "at least one iteration",
+        )?;
         for (i, c) in t.schedule.iter().enumerate() {
-            if c.rate_samples == 0 || c.train < 2 || c.accuracy < 2 {
-                return Err(bad(
-                    &format!("training.schedule[{i}]"),
-                    format!("{c:?}"),
-                    "rate_samples >= 1, train >= 2, accuracy >= 2",
-                ));
-            }
+            ck.require(
+                c.rate_samples >= 1 && c.train >= 2 && c.accuracy >= 2,
+                &format!("training.schedule[{i}]"),
+                format!("{c:?}"),
+                "rate_samples >= 1, train >= 2, accuracy >= 2",
+            )?;
         }
         let dim = t.features.names().len();
-        if !t.feature_scale.is_empty() && t.feature_scale.len() != dim {
-            return Err(bad(
-                "training.feature_scale",
-                format!("{} numbers", t.feature_scale.len()),
-                &format!(
-                    "one per feature of `{}` ({dim}: {}), or []",
-                    t.features.key(),
-                    t.features.names().join(", ")
-                ),
-            ));
-        }
+        ck.require(
+            t.feature_scale.is_empty() || t.feature_scale.len() == dim,
+            "training.feature_scale",
+            format!("{} numbers", t.feature_scale.len()),
+            &format!(
+                "one per feature of `{}` ({dim}: {}), or []",
+                t.features.key(),
+                t.features.names().join(", ")
+            ),
+        )?;
         for (i, &v) in t.feature_scale.iter().enumerate() {
-            positive(&format!("training.feature_scale[{i}]"), v)?;
+            ck.positive(&format!("training.feature_scale[{i}]"), v)?;
         }
-        if !(t.fresh_negative_share.is_finite() && (0.0..=1.0).contains(&t.fresh_negative_share)) {
-            return Err(bad(
-                "training.fresh_negative_share",
-                t.fresh_negative_share.to_string(),
-                "in [0, 1]",
-            ));
-        }
-        if !(t.confidence.is_finite() && (0.0..1.0).contains(&t.confidence)) {
-            return Err(bad(
-                "training.confidence",
-                t.confidence.to_string(),
-                "in [0, 1)",
-            ));
-        }
+        ck.within(
+            "training.fresh_negative_share",
+            t.fresh_negative_share,
+            [0.0, 1.0],
+            "in [0, 1]",
+        )?;
+        ck.finite("training.confidence", t.confidence)?;
+        ck.require(
+            (0.0..1.0).contains(&t.confidence),
+            "training.confidence",
+            t.confidence,
+            "in [0, 1)",
+        )?;
         t.svm().validate().map_err(|e| {
-            bad(
+            ck.invalid(
                 "training.svm_c/k1/k2/negative_weight",
-                e.to_string(),
+                e,
                 "valid SVM parameters",
             )
-        })?;
-        Ok(())
+        })
     }
 
     /// The other car's motion.

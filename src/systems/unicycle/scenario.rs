@@ -203,18 +203,14 @@ impl Scenario {
     /// Checks every number and reference; errors name the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
         let ck = self.checker();
-        let finite = |field: &str, v: f64| ck.finite(field, v);
-        let positive = |field: &str, v: f64| ck.positive(field, v);
-        let non_negative = |field: &str, v: f64| ck.non_negative(field, v);
-        let interval = |field: &str, r: [f64; 2]| ck.interval(field, r);
         if self.name.trim().is_empty() {
             return Err(self.invalid("name", "\"\"", "a non-empty name"));
         }
-        positive("dt", self.dt)?;
+        ck.positive("dt", self.dt)?;
         if let Some(w) = self.closed_loop.detour_clearance {
-            non_negative("closed_loop.detour_clearance", w)?;
+            ck.non_negative("closed_loop.detour_clearance", w)?;
         }
-        positive("t_f", self.t_f)?;
+        ck.positive("t_f", self.t_f)?;
         if self.t_f < self.dt {
             return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
         }
@@ -222,26 +218,19 @@ impl Scenario {
             return Err(self.invalid("t_f", self.t_f, "at most 1e7 steps of dt (t_f / dt <= 1e7)"));
         }
         for (i, v) in self.start.iter().enumerate() {
-            finite(&format!("start[{i}]"), *v)?;
+            ck.finite(&format!("start[{i}]"), *v)?;
         }
-        finite("destination[0]", self.destination[0])?;
-        finite("destination[1]", self.destination[1])?;
-        positive("arrival_radius", self.arrival_radius)?;
-        positive("limits.u1_max", self.limits.u1_max)?;
-        positive("limits.u2_max", self.limits.u2_max)?;
-        non_negative("limits.v_min", self.limits.v_min)?;
-        positive("limits.v_max", self.limits.v_max)?;
+        ck.finite("destination[0]", self.destination[0])?;
+        ck.finite("destination[1]", self.destination[1])?;
+        ck.positive("arrival_radius", self.arrival_radius)?;
+        ck.positive("limits.u1_max", self.limits.u1_max)?;
+        ck.positive("limits.u2_max", self.limits.u2_max)?;
+        ck.non_negative("limits.v_min", self.limits.v_min)?;
+        ck.positive("limits.v_max", self.limits.v_max)?;
         if self.limits.v_min >= self.limits.v_max {
             return Err(self.invalid("limits.v_min", self.limits.v_min, "below limits.v_max"));
         }
-        let speed = |field: &str, v: f64| -> Result<(), ScenarioError> {
-            if (self.limits.v_min..=self.limits.v_max).contains(&v) {
-                Ok(())
-            } else {
-                Err(self.invalid(field, v, "a speed within [limits.v_min, limits.v_max]"))
-            }
-        };
-        speed("start[3]", self.start[3])?;
+        self.check_speed(&ck, "start[3]", self.start[3])?;
         let g = &self.gains;
         for (field, v) in [
             ("gains.p1", g.p1),
@@ -251,19 +240,52 @@ impl Scenario {
             ("gains.slow_radius", g.slow_radius),
             ("gains.p_h", g.p_h),
         ] {
-            positive(field, v)?;
+            ck.positive(field, v)?;
         }
+        // The class-K functions alpha(b) = p b act through one zero-order-hold
+        // step: with p dt > 1 the sampled barrier can overshoot zero in a single
+        // step (explicit Euler of b' = -p b), so the step is bounded by the gains.
+        let p_max = g.p1.max(g.p2).max(g.pv).max(g.p_h);
+        if self.dt * p_max > 1.0 {
+            return Err(self.invalid(
+                "dt",
+                self.dt,
+                &format!(
+                    "at most 1 / max(p1, p2, pv, p_h) = {:.4} s (the barrier gains act through one step)",
+                    1.0 / p_max
+                ),
+            ));
+        }
+        self.validate_sensor_and_types(&ck)?;
+        self.validate_obstacles_and_cases(&ck)?;
+        self.check_positions()?;
+        self.check_destinations_leave_start()?;
+        self.validate_training(&ck)
+    }
+
+    /// A speed within the limits.
+    fn check_speed(&self, ck: &Checker, field: &str, v: f64) -> Result<(), ScenarioError> {
+        let l = &self.limits;
+        ck.require(
+            (l.v_min..=l.v_max).contains(&v),
+            field,
+            v,
+            "a speed within [limits.v_min, limits.v_max]",
+        )
+    }
+
+    fn validate_sensor_and_types(&self, ck: &Checker) -> Result<(), ScenarioError> {
         let sn = &self.sensor;
-        positive("sensor.half_angle", sn.half_angle)?;
+        ck.positive("sensor.half_angle", sn.half_angle)?;
         if sn.half_angle > std::f64::consts::PI {
             return Err(self.invalid("sensor.half_angle", sn.half_angle, "at most pi"));
         }
-        positive("sensor.range", sn.range)?;
-        non_negative("sensor.range_jitter", sn.range_jitter)?;
+        ck.positive("sensor.range", sn.range)?;
+        ck.non_negative("sensor.range_jitter", sn.range_jitter)?;
         if sn.range_jitter >= sn.range {
             return Err(self.invalid("sensor.range_jitter", sn.range_jitter, "below sensor.range"));
         }
-        non_negative("sensor.margin", sn.margin)?;
+        ck.non_negative("sensor.margin", sn.margin)?;
         if self.types.is_empty() {
             return Err(self.invalid("types", "[]", "at least one obstacle type"));
         }
@@ -280,9 +302,9 @@ impl Scenario {
             }
             for (k, d) in t.disks.iter().enumerate() {
                 let f = format!("types[{i}].disks[{k}]");
-                finite(&format!("{f}.offset[0]"), d.offset[0])?;
-                finite(&format!("{f}.offset[1]"), d.offset[1])?;
-                positive(&format!("{f}.radius"), d.radius)?;
+                ck.finite(&format!("{f}.offset[0]"), d.offset[0])?;
+                ck.finite(&format!("{f}.offset[1]"), d.offset[1])?;
+                ck.positive(&format!("{f}.radius"), d.radius)?;
                 if d.radius <= sn.margin {
                     return Err(self.invalid(
                         &format!("{f}.radius"),
@@ -292,6 +314,10 @@ impl Scenario {
                 }
             }
         }
+        Ok(())
+    }
+
+    fn validate_obstacles_and_cases(&self, ck: &Checker) -> Result<(), ScenarioError> {
         for (i, o) in self.obstacles.iter().enumerate() {
             if self.obstacles[..i].iter().any(|p| p.label == o.label) {
                 return Err(self.invalid(
@@ -307,8 +333,8 @@ impl Scenario {
                     "the name of a declared type",
                 ));
             }
-            finite(&format!("obstacles[{i}].at[0]"), o.at[0])?;
-            finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
+            ck.finite(&format!("obstacles[{i}].at[0]"), o.at[0])?;
+            ck.finite(&format!("obstacles[{i}].at[1]"), o.at[1])?;
         }
         for (i, c) in self.cases.iter().enumerate() {
             let file_safe = c
@@ -331,29 +357,17 @@ impl Scenario {
             }
             if let Some(st) = c.start {
                 for (k, v) in st.iter().enumerate() {
-                    finite(&format!("cases[{i}].start[{k}]"), *v)?;
+                    ck.finite(&format!("cases[{i}].start[{k}]"), *v)?;
                 }
-                speed(&format!("cases[{i}].start[3]"), st[3])?;
+                self.check_speed(ck, &format!("cases[{i}].start[3]"), st[3])?;
             }
-            finite(&format!("cases[{i}].destination[0]"), c.destination[0])?;
-            finite(&format!("cases[{i}].destination[1]"), c.destination[1])?;
+            ck.finite(&format!("cases[{i}].destination[0]"), c.destination[0])?;
+            ck.finite(&format!("cases[{i}].destination[1]"), c.destination[1])?;
         }
-        self.check_positions()?;
-        self.check_destinations_leave_start()?;
-        // The class-K functions alpha(b) = p b act through one zero-order-hold
-        // step: with p dt > 1 the sampled barrier can overshoot zero in a single
-        // step (explicit Euler of b' = -p b), so the step is bounded by the gains.
-        let p_max = g.p1.max(g.p2).max(g.pv).max(g.p_h);
-        if self.dt * p_max > 1.0 {
-            return Err(self.invalid(
-                "dt",
-                self.dt,
-                &format!(
-                    "at most 1 / max(p1, p2, pv, p_h) = {:.4} s (the barrier gains act through one step)",
-                    1.0 / p_max
-                ),
-            ));
-        }
+        Ok(())
+    }
+
+    fn validate_training(&self, ck: &Checker) -> Result<(), ScenarioError> {
         if let Some(t) = &self.training {
             if self.type_index(&t.type_name).is_none() {
                 return Err(self.invalid(
@@ -362,19 +376,19 @@ impl Scenario {
                     "the name of a declared type",
                 ));
             }
-            finite("training.at[0]", t.at[0])?;
-            finite("training.at[1]", t.at[1])?;
+            ck.finite("training.at[0]", t.at[0])?;
+            ck.finite("training.at[1]", t.at[1])?;
             ck.horizon("training.horizon", t.horizon)?;
-            interval("training.band", t.band)?;
-            non_negative("training.band[0]", t.band[0])?;
-            interval("training.generalization_band", t.generalization_band)?;
-            non_negative("training.generalization_band[0]", t.generalization_band[0])?;
-            interval("training.theta", t.theta)?;
-            interval("training.speed", t.speed)?;
-            non_negative("training.speed[0]", t.speed[0])?;
+            ck.interval("training.band", t.band)?;
+            ck.non_negative("training.band[0]", t.band[0])?;
+            ck.interval("training.generalization_band", t.generalization_band)?;
+            ck.non_negative("training.generalization_band[0]", t.generalization_band[0])?;
+            ck.interval("training.theta", t.theta)?;
+            ck.interval("training.speed", t.speed)?;
+            ck.non_negative("training.speed[0]", t.speed[0])?;
             if let Some(d) = t.destination {
-                finite("training.destination[0]", d[0])?;
-                finite("training.destination[1]", d[1])?;
+                ck.finite("training.destination[0]", d[0])?;
+                ck.finite("training.destination[1]", d[1])?;
             }
             if let Some(l) = &t.learning {
                 l.validate()
