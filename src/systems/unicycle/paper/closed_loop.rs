@@ -4,6 +4,7 @@
 
 use std::fmt::Write as _;
 
+use crate::core::simulate::Outcome;
 use crate::io::csv_table;
 use crate::paper::section::{
     Block, Cell, Claim, Figure, OURS, PaperContext, ReportError, Section, Verdict, fact, heading,
@@ -22,7 +23,7 @@ use crate::systems::unicycle::scenario::Scenario;
 use super::MARKERS;
 use super::fig4::{self, Fig4Facts};
 use super::outcomes::{
-    OUTCOME_HEADER, Outcome, OutcomeCounts, counts_of, counts_table, loop_claim, outcome,
+    OUTCOME_HEADER, OutcomeCounts, RunRow, counts_of, counts_table, loop_claim, outcome,
     outcome_rows, runs_text, summarize,
 };
 
@@ -35,7 +36,7 @@ fn closed_loop(
     scenario: &Scenario,
     variants: &[Variant<'_>],
     ctx: &PaperContext<'_>,
-    outcomes: &mut Vec<Outcome>,
+    outcomes: &mut Vec<RunRow>,
 ) -> Result<Vec<Vec<(String, RobotRun)>>, ReportError> {
     let mut first = vec![Vec::new(); variants.len()];
     for (k, &seed) in ctx.options.sensor_seeds.iter().enumerate() {
@@ -70,13 +71,15 @@ fn runs(v: &[(String, RobotRun)]) -> Vec<LabelledRun<'_>> {
 /// "5 arrived, 2 infeasible, 1 stalled" for runs of one seed.
 fn run_counts(runs: &[(String, RobotRun)]) -> String {
     let mut parts = Vec::new();
-    for name in ["arrived", "infeasible", "stalled", "timed_out"] {
-        let n = runs
-            .iter()
-            .filter(|(_, t)| t.outcome().name() == name)
-            .count();
+    for outcome in [
+        Outcome::Arrived,
+        Outcome::Infeasible,
+        Outcome::Stalled,
+        Outcome::TimedOut,
+    ] {
+        let n = runs.iter().filter(|(_, t)| t.outcome() == outcome).count();
         if n > 0 {
-            parts.push(format!("{n} {}", name.replace('_', " ")));
+            parts.push(format!("{n} {}", outcome.name().replace('_', " ")));
         }
     }
     if parts.is_empty() {
@@ -102,7 +105,7 @@ pub(super) fn fig6(
     ctx: &PaperContext<'_>,
     regular: &Scenario,
     rows: &LearnedConstraints<'_>,
-    outcomes: &mut Vec<Outcome>,
+    outcomes: &mut Vec<RunRow>,
 ) -> Result<Vec<Figure>, ReportError> {
     let mut figures = Vec::new();
     ctx.stage(&format!(
@@ -178,7 +181,7 @@ pub(super) fn fig7(
     ctx: &PaperContext<'_>,
     irregular: &Scenario,
     rows: &LearnedConstraints<'_>,
-    outcomes: &mut Vec<Outcome>,
+    outcomes: &mut Vec<RunRow>,
 ) -> Result<Figure, ReportError> {
     ctx.stage("Fig. 7 (robot-irregular: cases 1 and 2, with and without the detour tie-break)");
     let irrd_name = format!("learned ({})", rows.default_key);
@@ -231,7 +234,7 @@ pub(super) fn fig7(
     let stalled = fig7
         .iter()
         .flat_map(|(_, rs)| rs.iter())
-        .any(|(_, t)| matches!(t.outcome(), crate::core::simulate::Outcome::Stalled));
+        .any(|(_, t)| t.outcome() == Outcome::Stalled);
     let why_stalled = if stalled {
         " A run that stalls stops in front of the junction with every QP feasible: the relaxed heading CLF and the two disks' rows balance at a standstill, an equilibrium of the controller that no feasibility row removes (docs/method.md, section 11.4)."
     } else {
@@ -347,7 +350,7 @@ pub(super) struct ClosedLoop {
     /// Fig. 4.
     pub(super) fig4: Fig4Facts,
     /// Every run of Figs. 6 and 7.
-    pub(super) outcomes: Vec<Outcome>,
+    pub(super) outcomes: Vec<RunRow>,
     /// Figs. 4, 6 and 7.
     pub(super) figures: Vec<Figure>,
     /// Key of the default features on robot-regular.

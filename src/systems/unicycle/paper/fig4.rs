@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use crate::core::simulate::Outcome;
 use crate::paper::section::{
     Block, Claim, Figure, PaperContext, ReportError, ReproduceOptions, Verdict, para,
 };
@@ -20,7 +21,7 @@ use super::MARKERS;
 #[derive(Clone, Debug, Serialize)]
 pub struct Fig4Facts {
     /// Outcome of the plain run.
-    pub plain_outcome: String,
+    pub plain_outcome: Outcome,
     /// Its first infeasible QP.
     pub plain_infeasible_at: Option<f64>,
     /// The obstacle nearest to where it stopped.
@@ -34,7 +35,7 @@ pub struct Fig4Facts {
     /// The obstacles whose disk rows are among them.
     pub plain_blocking_obstacles: Vec<String>,
     /// Outcome of the relaxed run.
-    pub relaxed_outcome: String,
+    pub relaxed_outcome: Outcome,
     /// Its arrival time.
     pub relaxed_arrival: Option<f64>,
     /// Largest `|u1|` before arrival (the bound is `u1_max`).
@@ -129,7 +130,7 @@ pub(super) fn run(
         .map_or([0.0; 2], |s| [s.state[0], s.state[1]]);
     let (nearest, nearest_clearance) = nearest_obstacle(regular, end);
     let fig4 = Fig4Facts {
-        plain_outcome: plain.outcome().name().into(),
+        plain_outcome: plain.outcome(),
         plain_infeasible_at: plain.infeasible_at,
         plain_nearest_obstacle: nearest,
         plain_nearest_clearance: nearest_clearance,
@@ -141,7 +142,7 @@ pub(super) fn run(
             .filter(|t| t.kind == "disk")
             .filter_map(|t| regular.obstacles.get(t.index).map(|o| o.label.clone()))
             .collect(),
-        relaxed_outcome: relaxed.outcome().name().into(),
+        relaxed_outcome: relaxed.outcome(),
         relaxed_arrival: relaxed.arrival_time,
         relaxed_max_u1: max_control(&relaxed, 0),
         relaxed_max_u2: max_control(&relaxed, 1),
@@ -232,7 +233,7 @@ fn figures(
 pub(super) fn claims(f: &Fig4Facts) -> [Claim; 2] {
     let plain_ok =
         f.plain_infeasible_at.is_some() && f.plain_blocking_obstacles.iter().any(|o| o == "A");
-    let relaxed_ok = f.relaxed_outcome == "arrived";
+    let relaxed_ok = f.relaxed_outcome == Outcome::Arrived;
     [
         Claim::new(
             "Fig. 4a",

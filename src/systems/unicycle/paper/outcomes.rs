@@ -1,4 +1,4 @@
-//! The closed-loop runs of Figs. 6 and 7 counted: one [`Outcome`] per run,
+//! The closed-loop runs of Figs. 6 and 7 counted: one [`RunRow`] per run,
 //! [`OutcomeCounts`] per (scenario, controller) with the paper's claim and
 //! our verdict beside them.
 
@@ -6,14 +6,16 @@ use std::fmt::Write as _;
 
 use serde::Serialize;
 
+use crate::core::simulate::Outcome;
+
 use crate::paper::section::{Block, Verdict, cell, gap_cell, table, verdict_cell};
 use crate::paper::verdict::RUNS_GAP;
 use crate::systems::unicycle::run::{COLLISION_TOLERANCE, RobotRun};
 use crate::systems::unicycle::scenario::Scenario;
 
-/// One closed-loop outcome row.
+/// One closed-loop run, a row of `closed_loop.csv`.
 #[derive(Clone, Debug, Serialize)]
-pub struct Outcome {
+pub struct RunRow {
     /// Scenario.
     pub scenario: String,
     /// Controller (`plain`, `learned` with the paper's features, `learned
@@ -25,8 +27,8 @@ pub struct Outcome {
     pub case: String,
     /// Sensor seed.
     pub seed: u64,
-    /// How the run ended: `arrived`, `infeasible`, `stalled`, `timed_out`.
-    pub outcome: String,
+    /// How the run ended.
+    pub outcome: Outcome,
     /// Time of the first infeasible QP.
     pub infeasible_at: Option<f64>,
     /// Start of the final stall, when the run stalled.
@@ -47,14 +49,14 @@ pub(super) fn outcome(
     case: &str,
     seed: u64,
     t: &RobotRun,
-) -> Outcome {
-    Outcome {
+) -> RunRow {
+    RunRow {
         scenario: scenario.name.clone(),
         controller: controller.to_owned(),
         features: features.to_owned(),
         case: case.to_owned(),
         seed,
-        outcome: t.outcome().name().to_owned(),
+        outcome: t.outcome(),
         infeasible_at: t.infeasible_at,
         stalled_at: t.stalled_at,
         min_clearance: t.min_clearance,
@@ -154,7 +156,7 @@ fn collided(min_clearance: f64) -> bool {
 }
 
 /// [`OutcomeCounts`] per (scenario, controller), in order of first appearance.
-pub fn summarize(outcomes: &[Outcome]) -> Vec<OutcomeCounts> {
+pub fn summarize(outcomes: &[RunRow]) -> Vec<OutcomeCounts> {
     let mut keys: Vec<(&str, &str)> = Vec::new();
     for o in outcomes {
         let k = (o.scenario.as_str(), o.controller.as_str());
@@ -164,11 +166,11 @@ pub fn summarize(outcomes: &[Outcome]) -> Vec<OutcomeCounts> {
     }
     keys.iter()
         .map(|&(sc, ctl)| {
-            let sel: Vec<&Outcome> = outcomes
+            let sel: Vec<&RunRow> = outcomes
                 .iter()
                 .filter(|o| o.scenario == sc && o.controller == ctl)
                 .collect();
-            let count = |f: &dyn Fn(&Outcome) -> bool| sel.iter().filter(|o| f(o)).count();
+            let count = |f: &dyn Fn(&RunRow) -> bool| sel.iter().filter(|o| f(o)).count();
             OutcomeCounts {
                 scenario: sc.to_owned(),
                 controller: ctl.to_owned(),
@@ -177,8 +179,8 @@ pub fn summarize(outcomes: &[Outcome]) -> Vec<OutcomeCounts> {
                 infeasible: count(&|o| o.infeasible_at.is_some()),
                 collisions: count(&|o| collided(o.min_clearance)),
                 arrived: count(&|o| o.arrival_time.is_some()),
-                stalled: count(&|o| o.outcome == "stalled"),
-                timed_out: count(&|o| o.outcome == "timed_out"),
+                stalled: count(&|o| o.outcome == Outcome::Stalled),
+                timed_out: count(&|o| o.outcome == Outcome::TimedOut),
                 succeeded: count(&|o| {
                     o.infeasible_at.is_none()
                         && !collided(o.min_clearance)
@@ -203,7 +205,7 @@ pub(super) const OUTCOME_HEADER: [&str; 11] = [
     "final distance [m]",
 ];
 
-pub(super) fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
+pub(super) fn outcome_rows(outcomes: &[RunRow]) -> Vec<Vec<String>> {
     let t = |v: Option<f64>| v.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into());
     outcomes
         .iter()
@@ -214,7 +216,7 @@ pub(super) fn outcome_rows(outcomes: &[Outcome]) -> Vec<Vec<String>> {
                 o.features.clone(),
                 o.case.clone(),
                 o.seed.to_string(),
-                o.outcome.clone(),
+                o.outcome.name().to_owned(),
                 t(o.infeasible_at),
                 t(o.stalled_at),
                 format!("{:.3}", o.min_clearance),
@@ -287,14 +289,14 @@ pub(super) fn counts_table(counts: &[OutcomeCounts]) -> Block {
 mod tests {
     use super::*;
 
-    fn run(min_clearance: f64) -> Outcome {
-        Outcome {
+    fn run(min_clearance: f64) -> RunRow {
+        RunRow {
             scenario: "s".into(),
             controller: "learned".into(),
             features: "relative".into(),
             case: "a".into(),
             seed: 0,
-            outcome: "arrived".into(),
+            outcome: Outcome::Arrived,
             infeasible_at: None,
             stalled_at: None,
             min_clearance,
