@@ -176,8 +176,8 @@ struct SimulateArgs {
     /// `[closed_loop] detour_clearance` (off when absent).
     #[arg(long)]
     detour_clearance: Option<f64>,
-    /// Output folder.
-    #[arg(long, default_value = "out")]
+    /// Output folder (not `out`, which is `reproduce`'s).
+    #[arg(long, default_value = "simulation")]
     out: PathBuf,
     /// Learned constraint (model file from `train`).
     #[arg(long)]

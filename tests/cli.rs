@@ -65,7 +65,8 @@ fn simulate_regular_is_infeasible_near_obstacle_a() {
     );
     assert!(stdout.contains("QP infeasible at t ="), "{stdout}");
     assert!(stdout.contains("did not arrive"), "{stdout}");
-    let csv = std::fs::read_to_string(dir.path().join("out/trajectory.csv")).unwrap();
+    // The default folder is `simulation`, not `reproduce`'s `out`.
+    let csv = std::fs::read_to_string(dir.path().join("simulation/trajectory.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(
         lines.next(),
@@ -317,11 +318,11 @@ fn train_evaluate_and_simulate_with_the_constraint() {
         stdout.contains("cases feasible, clear and arrived"),
         "{stdout}"
     );
-    let outcomes = std::fs::read_to_string(dir.path().join("out/outcomes.csv")).unwrap();
+    let outcomes = std::fs::read_to_string(dir.path().join("simulation/outcomes.csv")).unwrap();
     assert_eq!(outcomes.lines().count(), 9, "{outcomes}");
     for c in ["a", "b", "c", "d", "e", "f", "g", "h"] {
-        let t =
-            std::fs::read_to_string(dir.path().join(format!("out/trajectory_{c}.csv"))).unwrap();
+        let t = std::fs::read_to_string(dir.path().join(format!("simulation/trajectory_{c}.csv")))
+            .unwrap();
         assert!(!t.contains("NaN"), "case {c}");
     }
     let labelled = ok(

@@ -204,7 +204,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
     let acc_section = &html[at("acc")..at("figures")];
     for f in ["acc_plain", "acc_learned", "acc_safe_sets"] {
         assert!(
-            acc_section.contains(&format!("<figure id=\"{f}\"><svg")),
+            acc_section.contains(&format!("<figure id=\"{f}\">\n<svg")),
             "ACC figure {f}"
         );
     }
@@ -236,7 +236,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
     ];
     for f in &figures {
         assert!(
-            html.contains(&format!("<figure id=\"{f}\"><svg")),
+            html.contains(&format!("<figure id=\"{f}\">\n<svg")),
             "figure {f} not inlined"
         );
         let svg = std::fs::read_to_string(out.join(format!("{f}.svg"))).unwrap();

@@ -332,7 +332,7 @@ pub enum Block {
     Heading(u8, String, String),
     /// A paragraph.
     Para(String),
-    /// Header, rows, and whether number-like cells are right-aligned.
+    /// Header, rows, and whether columns of numbers are right-aligned.
     Table(Vec<String>, Vec<Vec<Cell>>, bool),
     /// A bulleted list.
     List(Vec<String>),

@@ -9,6 +9,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::learn::feedback::Combine;
+use crate::learn::metrics::wilson_upper;
 use crate::learn::{
     Evaluation, IterationRow, LearnError, LearnSettings, LearningProblem, Measured, Trained, train,
 };
@@ -16,7 +17,7 @@ use crate::plot::thousands;
 
 use crate::io::csv_table;
 
-use super::section::{Block, Cell, Claim, OURS, ReproduceOptions, cell, gap_cell, table};
+use super::section::{Block, Cell, Claim, OURS, ReproduceOptions, cell, gap_cell, para, table};
 use super::verdict::{counts, fmt_rate, measured, rate_gap, share_gap};
 
 /// A training study (one table).
@@ -96,6 +97,15 @@ pub fn features_phrase(key: &str) -> String {
         "the paper's features".into()
     } else {
         format!("{key} features")
+    }
+}
+
+/// A feature map's key as a table shows it: `relative (the paper's)`, `polar`.
+pub fn features_name(key: &str) -> String {
+    if key == PAPER_FEATURES {
+        format!("{key} (the paper's)")
+    } else {
+        key.to_owned()
     }
 }
 
@@ -321,6 +331,59 @@ pub fn iteration_block(study: &Study) -> Block {
     )
 }
 
+/// A rise of the rate by more than this factor from one iteration to the
+/// next is remarked under the table.
+pub const RATE_JUMP: f64 = 3.0;
+
+/// What an iteration table does not say by itself, in words: where the rate
+/// jumped up, and iterations whose rate reads as `eps` or less but whose
+/// upper confidence bound did not let the loop stop. `None` when neither
+/// happened.
+pub fn iteration_notes(study: &Study) -> Option<Block> {
+    let s = &study.settings;
+    let mut notes = Vec::new();
+    for pair in study.table.windows(2) {
+        let (a, b) = (&pair[0], &pair[1]);
+        if a.infeasibility_rate > 0.0 && b.infeasibility_rate > RATE_JUMP * a.infeasibility_rate {
+            notes.push(format!(
+                "at iteration {} the rate rose from {} to {}: the surface fitted at iteration {} {} and admits states that the surfaces before it kept out; the next iterations train on them, and the final model is the best measured set of surfaces",
+                b.iteration,
+                fmt_rate(a.infeasibility_rate),
+                fmt_rate(b.infeasibility_rate),
+                a.iteration,
+                match s.combine {
+                    Combine::Replace => "replaced the one before it",
+                    Combine::Join => "joined the ones before it",
+                }
+            ));
+        }
+    }
+    let stopped_at = study.table.last().map(|r| r.iteration);
+    for r in &study.table {
+        let upper = wilson_upper(r.infeasible, r.admissible, s.confidence);
+        let looks_below = r.infeasibility_rate < 1.5 * s.eps;
+        if looks_below && upper >= s.eps && Some(r.iteration) != stopped_at {
+            notes.push(format!(
+                "iteration {}'s rate {} ({} of {}) is not below eps = {} with {:.0} % confidence (upper bound {:.4}), so the loop went on",
+                r.iteration,
+                fmt_rate(r.infeasibility_rate),
+                thousands(r.infeasible),
+                thousands(r.admissible),
+                s.eps,
+                100.0 * s.confidence,
+                upper
+            ));
+        }
+    }
+    (!notes.is_empty()).then(|| {
+        let mut text = and_list(&notes);
+        if let Some(first) = text.get(..1) {
+            text = first.to_uppercase() + &text[1..];
+        }
+        para(format!("{text}."))
+    })
+}
+
 /// `A, B and C`.
 pub fn and_list(items: &[String]) -> String {
     match items {
@@ -341,8 +404,9 @@ pub fn coverage_claim(study: &Study, section: &str) -> Claim {
         OURS,
         section,
         format!(
-            "coverage, {}, {} features: the share of the plain-feasible in-band states the learned rows admit",
-            study.scenario, study.features
+            "coverage, {}, {}: the share of the plain-feasible in-band states the learned rows admit",
+            study.scenario,
+            features_phrase(&study.features)
         ),
         "not reported".into(),
         measured(&study.evaluation.coverage),

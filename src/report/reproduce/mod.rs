@@ -181,8 +181,9 @@ pub fn reproduce(
     reproduction.seconds = t0.elapsed().as_secs_f64();
     folder.write("results.json", reproduction.results_json()?.as_bytes())?;
     let doc = page::document(&reproduction, &sections);
-    folder.write("report.md", render::markdown(&doc, &figures).as_bytes())?;
-    folder.write("report.html", render::html(&doc, &figures).as_bytes())?;
+    let markdown = render::markdown(&doc, &figures);
+    folder.write("report.md", markdown.as_bytes())?;
+    folder.write("report.html", render::html(&markdown, &figures).as_bytes())?;
     folder.finish()?;
     progress(&format!(
         "done in {:.1} s; {}",

@@ -13,7 +13,7 @@ use feasible::paper::section::{
     Block, Claim, Figure, OURS, PaperContext, PaperExperiments, ReportError, Section, Verdict,
     fact, heading, para,
 };
-use feasible::paper::study::{Study, iteration_block, scaled, train_timed};
+use feasible::paper::study::{Study, iteration_block, iteration_notes, scaled, train_timed};
 use feasible::plot::thousands;
 use feasible::systems::scenario_text;
 use serde::Serialize;
@@ -263,7 +263,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
             false,
         ),
     ];
-    let blocks = vec![
+    let mut blocks = vec![
         heading(2, "acc", "Adaptive cruise control (ours, not in the paper)"),
         para(format!(
             "Ames et al.'s cruise control (CDC 2014) as a user's own system on the public API (`src/systems/acc/`, `scenarios/acc.toml`, `examples/acc.rs`): a follower behind a lead car at constant speed, the headway barrier b = z − T v >= 0, braking bounded by cd m g. Trained as `examples/acc.rs` does, training seed {}. Plain CBF-CLF-QP: {}. With the learned constraint: {}. {}",
@@ -281,8 +281,9 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
             acc_sets_text(&a)
         )),
         iteration_block(&a.study),
-        Block::Figures("acc".into()),
     ];
+    blocks.extend(iteration_notes(&a.study));
+    blocks.push(Block::Figures("acc".into()));
     Ok(vec![Section {
         facts: vec![fact("acc", &a)?],
         extra_claims,

@@ -16,8 +16,8 @@ use crate::paper::section::{
     SettingsItem, Verdict, cell, fact, heading, para, table,
 };
 use crate::paper::study::{
-    PAPER_FEATURES, Study, combine_text, coverage_claim, features_phrase, file_stem,
-    iteration_block, keys, scaled, suffix, train_timed, yes_no,
+    PAPER_FEATURES, Study, combine_text, coverage_claim, features_name, features_phrase, file_stem,
+    iteration_block, iteration_notes, keys, scaled, suffix, train_timed, yes_no,
 };
 use crate::paper::verdict::{fmt_rate, gap_note, measured};
 use crate::plot::thousands;
@@ -292,7 +292,7 @@ fn first_below_text(study: &Study) -> String {
 /// `relative (the paper's)` or `polar (our default)` for an overtaking study.
 fn overtaking_features_label(study: &Study) -> String {
     if study.features == PAPER_FEATURES {
-        format!("{} (the paper's)", study.features)
+        features_name(&study.features)
     } else {
         format!("{} (our default)", study.features)
     }
@@ -388,6 +388,7 @@ fn section(
             format!("Iterations, {}", overtaking_features_label(study)),
         ));
         blocks.push(iteration_block(study));
+        blocks.extend(iteration_notes(study));
     }
     if let Some(g) = gap_note(&claims, "overtaking") {
         blocks.push(g);

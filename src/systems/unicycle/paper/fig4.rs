@@ -40,6 +40,10 @@ pub struct Fig4Facts {
     pub relaxed_arrival: Option<f64>,
     /// Largest `|u1|` before arrival (the bound is `u1_max`).
     pub relaxed_max_u1: f64,
+    /// When it is reached (at the start: the turn from the start heading).
+    pub relaxed_max_u1_at: f64,
+    /// Largest `|u1|` from [`TRANSIENT`] on, before arrival.
+    pub relaxed_max_u1_after_transient: f64,
     /// Largest `|u2|` before arrival.
     pub relaxed_max_u2: f64,
     /// The bounds the relaxed run drops.
@@ -74,12 +78,21 @@ fn clearance_to(scenario: &Scenario, label: &str, p: [f64; 2]) -> f64 {
 
 /// Largest `|u_k|` of `run` before its arrival (the whole run if it did not arrive).
 fn max_control(run: &RobotRun, k: usize) -> f64 {
+    max_control_from(run, k, f64::NEG_INFINITY).0
+}
+
+/// The start transient (s) that the Fig. 4b words set apart: the first turn
+/// from the start heading towards the destination.
+pub const TRANSIENT: f64 = 1.0;
+
+/// Largest `|u_k|` from `t0` up to arrival, and when.
+fn max_control_from(run: &RobotRun, k: usize, t0: f64) -> (f64, f64) {
     let until = run.arrival_time.unwrap_or(f64::INFINITY);
     run.steps
         .iter()
-        .filter(|s| s.t <= until + 1e-9)
-        .filter_map(|s| s.control.map(|u| u[k].abs()))
-        .fold(0.0, f64::max)
+        .filter(|s| s.t >= t0 && s.t <= until + 1e-9)
+        .filter_map(|s| s.control.map(|u| (u[k].abs(), s.t)))
+        .fold((0.0, 0.0), |best, c| if c.0 > best.0 { c } else { best })
 }
 
 /// The blocking rows of a robot run in words: `disk row of A`, `control bounds`, ...
@@ -145,6 +158,8 @@ pub(super) fn run(
         relaxed_outcome: relaxed.outcome(),
         relaxed_arrival: relaxed.arrival_time,
         relaxed_max_u1: max_control(&relaxed, 0),
+        relaxed_max_u1_at: max_control_from(&relaxed, 0, f64::NEG_INFINITY).1,
+        relaxed_max_u1_after_transient: max_control_from(&relaxed, 0, TRANSIENT).0,
         relaxed_max_u2: max_control(&relaxed, 1),
         u_max: [regular.limits.u1_max, regular.limits.u2_max],
     };
@@ -206,13 +221,13 @@ fn figures(
         stem: "fig4b_controls_relaxed".into(),
         group: "fig4".into(),
         caption: format!(
-            "Fig. 4b: controls of the run with the control box dropped, up to its arrival (●) at t = {} s; after it the robot circles the destination until t_f (not shown). Dashed: the bounds ±{} rad/s and ±{} m/s² it would violate; |u1| reaches {:.2} rad/s. {}",
+            "Fig. 4b: controls of the run with the control box dropped, up to its arrival (●) at t = {} s; after it the robot circles the destination until t_f (not shown). Dashed: the bounds ±{} rad/s and ±{} m/s² it would violate; {}. {}",
             relaxed
                 .arrival_time
                 .map_or("-".into(), |t| format!("{t:.1}")),
             regular.limits.u1_max,
             regular.limits.u2_max,
-            fig4.relaxed_max_u1,
+            u1_words(fig4),
             one_seed(opts)
         ),
         svg: controls_svg(
@@ -257,11 +272,11 @@ pub(super) fn claims(f: &Fig4Facts) -> [Claim; 2] {
             "with the control bounds relaxed the run goes through".into(),
             "every QP feasible, u1 beyond its bound".into(),
             format!(
-                "{}{}; |u1| up to {:.2} rad/s (bound {}), |u2| up to {:.2} m/s² (bound {})",
+                "{}{}; {} (bound {}), |u2| up to {:.2} m/s² (bound {})",
                 f.relaxed_outcome,
                 f.relaxed_arrival
                     .map_or(String::new(), |t| format!(" at t = {t:.1} s")),
-                f.relaxed_max_u1,
+                u1_words(f),
                 f.u_max[0],
                 f.relaxed_max_u2,
                 f.u_max[1]
@@ -275,7 +290,7 @@ pub(super) fn claims(f: &Fig4Facts) -> [Claim; 2] {
 /// Fig. 4 in words, for the closed-loop section (`seed`: the sensor seed drawn).
 pub(super) fn paragraph(f: &Fig4Facts, seed: u64) -> Block {
     para(format!(
-        "Fig. 4 (robot-regular, start (0, 0), destination (40, 35), sensor seed {}): the plain QP ends {} {}; with the control box dropped the run ends {}{} with |u1| up to {:.2} rad/s against the bound {} (Figs. [4a](#fig4a_trajectories), [4b](#fig4b_controls_relaxed)).",
+        "Fig. 4 (robot-regular, start (0, 0), destination (40, 35), sensor seed {}): the plain QP ends {} {}; with the control box dropped the run ends {}{} with {} against the bound {} (Figs. [4a](#fig4a_trajectories), [4b](#fig4b_controls_relaxed)).",
         seed,
         f.plain_outcome,
         match f.plain_infeasible_at {
@@ -291,7 +306,21 @@ pub(super) fn paragraph(f: &Fig4Facts, seed: u64) -> Block {
         f.relaxed_outcome,
         f.relaxed_arrival
             .map_or(String::new(), |t| format!(" at t = {t:.1} s")),
-        f.relaxed_max_u1,
+        u1_words(f),
         f.u_max[0]
     ))
+}
+
+/// `|u1|` of the relaxed run in words: its peak, and, when the peak is the
+/// start transient, the largest value after it.
+fn u1_words(f: &Fig4Facts) -> String {
+    let peak = format!("|u1| up to {:.2} rad/s", f.relaxed_max_u1);
+    if f.relaxed_max_u1_at < TRANSIENT {
+        format!(
+            "{peak} at t = {:.1} s (the turn from the start heading), at most {:.2} rad/s from t = {TRANSIENT:.0} s on",
+            f.relaxed_max_u1_at, f.relaxed_max_u1_after_transient
+        )
+    } else {
+        format!("{peak} at t = {:.1} s", f.relaxed_max_u1_at)
+    }
 }

@@ -10,8 +10,8 @@ use crate::paper::section::{
     para, table,
 };
 use crate::paper::study::{
-    PaperTable, Study, comparison_block, comparison_csv, coverage_claim, features_phrase, scaled,
-    suffix, train_timed,
+    PaperTable, Study, comparison_block, comparison_csv, coverage_claim, features_name,
+    features_phrase, iteration_notes, scaled, suffix, train_timed,
 };
 use crate::paper::verdict::{compare_rate, compare_share, gap_note, measured, rate_gap, share_gap};
 use crate::systems::unicycle::features::RobotFeatures;
@@ -128,10 +128,15 @@ pub(super) fn scatter_figure(
         stem: stem.into(),
         group: "fig5".into(),
         caption: format!(
-            "{what} ({}, {features}): the training samples of iteration {} in the x-y plane (every heading and speed; blue feasible, red infeasible). Purple: H = 0 of the final learned constraint ({} surface(s); the admitted set is where every H_k >= 0) on the slice heading θ = {theta} rad (toward +x) and speed v = {v} m/s, ticks on the H < 0 side, not drawn inside the safe disks. Other headings and speeds have other slices, so red samples can lie on the H >= 0 side of this one; a quadratic in the paper's raw features can also turn negative far from the obstacle (the generalization H >= 0 share measures it).",
+            "{what} ({}, {features}): the training samples of iteration {} in the x-y plane (every heading and speed; blue feasible, red infeasible). Purple: H = 0 of the final learned constraint ({} surface(s); the admitted set is where every H_k >= 0) on the slice heading θ = {theta} rad (toward +x) and speed v = {v} m/s, ticks on the H < 0 side, not drawn inside the safe disks. Other headings and speeds have other slices, so red samples can lie on the H >= 0 side of this one{}",
             scenario.name,
             it + 1,
-            surfaces.len()
+            surfaces.len(),
+            if s.setting.features == RobotFeatures::Relative {
+                "; a quadratic in the paper's raw features can also turn negative far from the obstacle (the generalization H >= 0 share measures it)."
+            } else {
+                "."
+            }
         ),
         svg: training_scatter_with_boundary_svg(
             &format!(
@@ -304,8 +309,8 @@ fn study_note(study: &Study) -> Block {
     let features = RobotFeatures::from_key(&study.features);
     let e = &study.evaluation;
     para(format!(
-        "Features: {} ({}). Coverage {} (ours). Training {:.1} s. The bracketed test counts are the states drawn; the rate is over the admissible ones (column 4).",
-        study.features,
+        "Features: {}: {}. Coverage {} (ours). Training {:.1} s. The bracketed test counts are the states drawn; the rate is over the admissible ones (column 4).",
+        features_name(&study.features),
         features.map_or(String::new(), features_formula),
         measured(&e.coverage),
         study.train_seconds
@@ -350,6 +355,7 @@ pub(super) fn tables_section(
         section.blocks.push(heading(2, t.id, t.title.clone()));
         section.blocks.push(comparison_block(t.study, t.paper));
         section.blocks.push(study_note(t.study));
+        section.blocks.extend(iteration_notes(t.study));
         if let Some(g) = gap_note(&section.claims, t.id) {
             section.blocks.push(g);
         }
