@@ -188,6 +188,10 @@ pub struct Claim {
     pub addition: bool,
     /// Report section with the details.
     pub section: String,
+    /// Why the verdict is *short*, in one sentence from the measurements
+    /// (shown beside the verdict and in the section).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub why: Option<String>,
 }
 
 impl Claim {
@@ -212,7 +216,17 @@ impl Claim {
             large_gap,
             addition: source == OURS,
             section: section.to_owned(),
+            why: None,
         }
+    }
+
+    /// The claim with the sentence that explains its *short* verdict (kept
+    /// only when the verdict is short).
+    pub fn because(mut self, why: impl FnOnce() -> String) -> Self {
+        if self.verdict == Some(Verdict::Short) {
+            self.why = Some(why());
+        }
+        self
     }
 }
 

@@ -85,11 +85,39 @@ pub fn measured(m: &Measured) -> String {
     format!("{} ({})", fmt_rate(m.value), counts(m))
 }
 
-/// The large gaps of the claims pointing at `section`, as a sentence.
-pub fn gap_note(claims: &[Claim], section: &str) -> Option<Block> {
-    let gaps: Vec<String> = claims
+/// Our 95 % interval of `m` against the paper's `figure` on `paper_n`
+/// states, in words: "our 95 % interval [0.0012, 0.0041] lies above the
+/// paper's 0.0004 (its interval up to 0.0007)".
+pub fn interval_words(m: &Measured, figure: f64, paper_n: usize) -> String {
+    let (lo, hi) = wilson_interval(m.count, m.of, Z_95);
+    let (plo, phi) = wilson_interval((figure * paper_n as f64).round() as usize, paper_n, Z_95);
+    let (side, bound) = if lo > phi {
+        ("above", format!("up to {}", fmt_rate(phi)))
+    } else {
+        ("below", format!("from {}", fmt_rate(plo)))
+    };
+    format!(
+        "our 95 % interval [{}, {}] lies {side} the paper's {figure:.4} (its interval {bound})",
+        fmt_rate(lo),
+        fmt_rate(hi)
+    )
+}
+
+/// The short verdicts and large gaps of the claims pointing at `section`:
+/// each short one with its reason, then the large gaps, as one paragraph.
+pub fn shortfall_note(claims: &[Claim], section: &str) -> Option<Block> {
+    let here: Vec<&Claim> = claims.iter().filter(|c| c.section == section).collect();
+    let mut parts: Vec<String> = here
         .iter()
-        .filter(|c| c.section == section && c.large_gap)
+        .filter_map(|c| {
+            c.why
+                .as_ref()
+                .map(|w| format!("*short*: {}: {w}.", c.claim))
+        })
+        .collect();
+    let gaps: Vec<String> = here
+        .iter()
+        .filter(|c| c.large_gap)
         .map(|c| {
             format!(
                 "{}: ours {} against the paper's {}",
@@ -97,7 +125,10 @@ pub fn gap_note(claims: &[Claim], section: &str) -> Option<Block> {
             )
         })
         .collect();
-    (!gaps.is_empty()).then(|| para(format!("⚠ Large gaps from the paper: {}.", gaps.join("; "))))
+    if !gaps.is_empty() {
+        parts.push(format!("⚠ Large gaps from the paper: {}.", gaps.join("; ")));
+    }
+    (!parts.is_empty()).then(|| para(parts.join(" ")))
 }
 
 #[cfg(test)]

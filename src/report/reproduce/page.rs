@@ -84,7 +84,13 @@ fn verdict(d: &mut Vec<Block>, r: &Reproduction, sections: &[Section]) {
             cell(c.source.clone(), ""),
             format!("{} ([details](#{}))", c.claim, c.section).into(),
             c.paper.clone().into(),
-            gap_cell(c.ours.clone(), c.large_gap),
+            gap_cell(
+                match &c.why {
+                    Some(why) => format!("{}. Why: {why}", c.ours),
+                    None => c.ours.clone(),
+                },
+                c.large_gap,
+            ),
             verdict_cell(c.verdict),
         ]
     };

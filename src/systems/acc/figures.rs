@@ -20,7 +20,8 @@ pub fn acc_run_svg(s: &AccScenario, run: &RunRecord, learned: bool) -> Result<St
         .map(|((&t, x), &u)| (t, [x[0], x[1]], u))
         .collect();
     let t: Vec<f64> = rows.iter().map(|r| r.0).collect();
-    // The cross sits on each series' last sample (the force has none at the infeasible step).
+    // The cross sits at the infeasible QP, on the states; the force has no
+    // value there (the QP had no solution), so its panel ends a step before.
     let end = |ts: &[f64]| {
         run.infeasible_at
             .and(ts.last())
@@ -37,7 +38,7 @@ pub fn acc_run_svg(s: &AccScenario, run: &RunRecord, learned: bool) -> Result<St
     let force_t: Vec<f64> = with_u.iter().map(|r| r.0).collect();
     let force = Series {
         label: "u / (m g)".into(),
-        end: end(&force_t),
+        end: None,
         t: force_t,
         y: with_u.iter().map(|r| r.2 / (s.m * s.g)).collect(),
         ..Default::default()

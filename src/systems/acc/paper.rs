@@ -7,6 +7,7 @@
 
 use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
+use feasible::core::simulate::Outcome;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::model::{ModelMeta, model_file};
 use feasible::paper::section::{
@@ -42,7 +43,7 @@ pub struct AccFacts {
     /// Training study (the example's settings, seed from the options).
     pub study: Study,
     /// Plain run: outcome.
-    pub plain_outcome: String,
+    pub plain_outcome: Outcome,
     /// Plain run: first infeasible QP.
     pub plain_infeasible_at: Option<f64>,
     /// Plain run: last state `(v, z)`.
@@ -50,7 +51,7 @@ pub struct AccFacts {
     /// Plain run: rows that proved the last QP infeasible.
     pub plain_blocking: Vec<String>,
     /// Learned run: outcome.
-    pub learned_outcome: String,
+    pub learned_outcome: Outcome,
     /// Learned run: first infeasible QP.
     pub learned_infeasible_at: Option<f64>,
     /// Learned run: QPs solved.
@@ -111,7 +112,7 @@ fn run_acc(ctx: &PaperContext<'_>, figures: &mut Vec<Figure>) -> Result<AccFacts
             train_seconds,
             settings,
         },
-        plain_outcome: plain.outcome().name().into(),
+        plain_outcome: plain.outcome(),
         plain_infeasible_at: plain.infeasible_at,
         plain_state: last,
         plain_blocking: plain
@@ -128,7 +129,7 @@ fn run_acc(ctx: &PaperContext<'_>, figures: &mut Vec<Figure>) -> Result<AccFacts
                 }
                 v
             }),
-        learned_outcome: with.outcome().name().into(),
+        learned_outcome: with.outcome(),
         learned_infeasible_at: with.infeasible_at,
         learned_qps: with.steps.iter().filter(|st| st.control.is_some()).count(),
         learned_min_b: with.min_clearance,
@@ -157,8 +158,13 @@ fn acc_figures(
             stem: "acc_plain".into(),
             group: "acc".into(),
             caption: format!(
-                "ACC, plain CBF-CLF-QP: speed v, headway margin b = z − T v and force against time; {}",
-                acc_plain_text(facts, s)
+                "ACC, plain CBF-CLF-QP: speed v, headway margin b = z − T v and force against time; {}{}",
+                acc_plain_text(facts, s),
+                if facts.plain_infeasible_at.is_some() {
+                    " (× on the states at the infeasible QP; the force ends a step before it, since that QP has no solution)"
+                } else {
+                    ""
+                }
             ),
             svg: acc_run_svg(s, &s.record_of(plain, String::new()), false)?,
         },
@@ -248,7 +254,14 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
             ),
             Some(Verdict::of_claim(acc_ok)),
             !acc_ok,
-        ),
+        )
+        .because(|| match (a.plain_infeasible_at, a.learned_infeasible_at) {
+            (None, _) => "the plain QP stayed feasible to t_f, so this run shows nothing to learn".into(),
+            (_, Some(t)) => format!(
+                "with the learned row the QP still turned infeasible at t = {t:.1} s: the headway row asked for more braking than the bound from a state the learned set admits"
+            ),
+            (Some(_), None) => String::new(),
+        }),
         Claim::new(
             OURS,
             "acc",

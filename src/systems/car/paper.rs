@@ -19,7 +19,7 @@ use crate::paper::study::{
     PAPER_FEATURES, Study, combine_text, coverage_claim, features_name, features_phrase, file_stem,
     iteration_block, iteration_notes, keys, scaled, suffix, train_timed, yes_no,
 };
-use crate::paper::verdict::{fmt_rate, gap_note, measured};
+use crate::paper::verdict::{fmt_rate, measured, shortfall_note};
 use crate::plot::thousands;
 use crate::systems::car::run::{CarRunError, OVERTAKING_FILES};
 use crate::systems::car::{
@@ -338,7 +338,19 @@ fn claims(paper: &Study, default: &Study, runs: &[OvertakingRun]) -> Vec<Claim> 
             ours,
             Some(Verdict::of_claim(ok)),
             !ok,
-        ));
+        )
+        .because(|| {
+            let mut why = Vec::new();
+            if p.report.infeasible_at.is_none() {
+                why.push("the plain QP stayed feasible, so the scenario did not force the infeasibility the paper shows".to_owned());
+            }
+            if let Some(t) = l.report.infeasible_at {
+                why.push(format!("with the learned rows the QP turned infeasible at t = {t:.1} s"));
+            } else if !l.overtook {
+                why.push("with the learned rows the ego stayed behind the other car to t_f".to_owned());
+            }
+            why.join("; ")
+        }));
     }
     let p = PAPER_OVERTAKING_ITERATIONS;
     let below = first_below(paper);
@@ -358,7 +370,17 @@ fn claims(paper: &Study, default: &Study, runs: &[OvertakingRun]) -> Vec<Claim> 
             _ => Verdict::Short,
         }),
         below.is_none(),
-    ));
+    )
+    .because(|| match below {
+        Some(row) => format!(
+            "with the paper's features the rate first fell below {OVERTAKING_EPS} at iteration {}, more than two after the paper's {p}",
+            row.iteration
+        ),
+        None => format!(
+            "with the paper's features the rate stayed at or above {OVERTAKING_EPS} through its {} iterations (the table under Iterations shows each)",
+            paper.table.len()
+        ),
+    }));
     out
 }
 
@@ -390,7 +412,7 @@ fn section(
         blocks.push(iteration_block(study));
         blocks.extend(iteration_notes(study));
     }
-    if let Some(g) = gap_note(&claims, "overtaking") {
+    if let Some(g) = shortfall_note(&claims, "overtaking") {
         blocks.push(g);
     }
     blocks.push(para(format!(

@@ -11,7 +11,7 @@ use crate::paper::section::{
     para, table,
 };
 use crate::paper::study::{features_phrase, one_seed, seeds_text, suffix};
-use crate::paper::verdict::gap_note;
+use crate::paper::verdict::shortfall_note;
 use crate::plot::Dash;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::{
@@ -24,7 +24,7 @@ use super::MARKERS;
 use super::fig4::{self, Fig4Facts};
 use super::outcomes::{
     OUTCOME_HEADER, OutcomeCounts, RunRow, counts_of, counts_table, loop_claim, outcome,
-    outcome_rows, runs_text, summarize,
+    outcome_rows, runs_text, shortfall_words, summarize,
 };
 
 /// A closed-loop controller: name, features key (`none` for plain), learned rows.
@@ -161,7 +161,8 @@ pub(super) fn fig6(
             stem: format!("{stem}_controls"),
             group: "fig6".into(),
             caption: format!(
-                "Fig. 6b-c: u1 and u2 of the eight runs, {title}, each up to its arrival (●), infeasible QP (×) or stall (■; grey after it); dashed: the bounds. {}",
+                "Fig. 6b-c: u1 and u2 of the eight runs, {title}, each up to its arrival (●), infeasible QP (×) or stall (■; grey after it); dashed: the bounds.{} {}",
+                chatter_words(runs_of, regular.limits.u1_max),
                 one_seed(ctx.options)
             ),
             svg: controls_svg(
@@ -173,6 +174,42 @@ pub(super) fn fig6(
         });
     }
     Ok(figures)
+}
+
+/// Consecutive steps whose `u1` jump from one bound to the other (both
+/// within 10 % of `u1_max`) before a run counts as chattering in words.
+const CHATTER_SWITCHES: usize = 20;
+
+/// The runs whose `u1` chatters between its bounds, in words (empty when
+/// none does): when it starts, how many switches, and the speed meanwhile.
+fn chatter_words(runs: &[(String, RobotRun)], u1_max: f64) -> String {
+    let mut parts = Vec::new();
+    for (name, run) in runs {
+        let steps: Vec<(f64, f64, f64)> = run
+            .steps
+            .iter()
+            .filter_map(|s| s.control.map(|u| (s.t, u[0], s.state[3])))
+            .collect();
+        let near = |u: f64| u.abs() >= 0.9 * u1_max;
+        let switches: Vec<(f64, f64)> = steps
+            .windows(2)
+            .filter(|w| near(w[0].1) && near(w[1].1) && w[0].1 * w[1].1 < 0.0)
+            .map(|w| (w[1].0, w[1].2.abs()))
+            .collect();
+        if switches.len() >= CHATTER_SWITCHES {
+            let (from, to) = (switches[0].0, switches[switches.len() - 1].0);
+            let v_max = switches.iter().map(|s| s.1).fold(0.0, f64::max);
+            parts.push(format!(
+                "run {name}'s u1 jumps between -{u1_max} and +{u1_max} {} times from t = {from:.1} s to {to:.1} s, at speeds of at most {v_max:.2} m/s: at a near standstill in front of the obstacle the QP's optimum moves from one corner of the control box to the other each step",
+                switches.len()
+            ));
+        }
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(" Chattering: {}.", parts.join("; "))
+    }
 }
 
 /// Fig. 7: cases 1 and 2 of `irregular`, plain and with each learned
@@ -331,15 +368,18 @@ fn loop_claims(l: &ClosedLoop, counts: &[OutcomeCounts], seeds: usize) -> Vec<Cl
                     format!("2 cases × {seeds} {seeds_word}"),
                 )
             };
-            out.push(Claim::new(
-                if *addition { OURS } else { source },
-                "closed-loop",
-                claim,
-                paper.into(),
-                runs_text(c, &runs),
-                Some(v),
-                gap,
-            ));
+            out.push(
+                Claim::new(
+                    if *addition { OURS } else { source },
+                    "closed-loop",
+                    claim,
+                    paper.into(),
+                    runs_text(c, &runs),
+                    Some(v),
+                    gap,
+                )
+                .because(|| shortfall_words(&l.outcomes, scenario, controller)),
+            );
         }
     }
     out
@@ -375,7 +415,7 @@ pub(super) fn section(ctx: &PaperContext<'_>, l: ClosedLoop) -> Result<Section, 
         )),
         counts_table(&counts),
     ];
-    blocks.extend(gap_note(&claims, "closed-loop"));
+    blocks.extend(shortfall_note(&claims, "closed-loop"));
     let rows = outcome_rows(&l.outcomes);
     blocks.push(Block::Details(
         "every run".into(),

@@ -98,6 +98,75 @@ pub(super) fn runs_text(c: &OutcomeCounts, what: &str) -> String {
     s
 }
 
+/// Why the runs of one (scenario, controller) pair fall short, in one
+/// sentence: the runs that did not succeed, grouped by how they ended, with
+/// when and where (`case` is a destination letter or an irregular case).
+pub(super) fn shortfall_words(rows: &[RunRow], scenario: &str, controller: &str) -> String {
+    let failed: Vec<&RunRow> = rows
+        .iter()
+        .filter(|o| o.scenario == scenario && o.controller == controller)
+        .filter(|o| {
+            o.infeasible_at.is_some() || collided(o.min_clearance) || o.arrival_time.is_none()
+        })
+        .collect();
+    let range = |v: &[f64], unit: &str| {
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(*x), b.max(*x))
+            });
+        if hi - lo < 0.05 {
+            format!("{lo:.1} {unit}")
+        } else {
+            format!("{lo:.1}–{hi:.1} {unit}")
+        }
+    };
+    let mut parts = Vec::new();
+    let mut cases: Vec<&str> = Vec::new();
+    for o in &failed {
+        if !cases.contains(&o.case.as_str()) {
+            cases.push(&o.case);
+        }
+    }
+    for case in cases {
+        let of_case: Vec<&&RunRow> = failed.iter().filter(|o| o.case == case).collect();
+        let seeds = of_case.len();
+        let runs = if seeds == 1 { "run" } else { "runs" };
+        let what = |f: &dyn Fn(&RunRow) -> Option<f64>, words: &str, unit: &str| {
+            let v: Vec<f64> = of_case.iter().filter_map(|o| f(o)).collect();
+            (!v.is_empty()).then(|| format!("{} {words} {}", v.len(), range(&v, unit)))
+        };
+        let ends: Vec<String> = [
+            what(&|o| o.infeasible_at, "infeasible at t =", "s"),
+            what(
+                &|o| collided(o.min_clearance).then_some(o.min_clearance),
+                "collided, clearance",
+                "m",
+            ),
+            what(&|o| o.stalled_at, "stalled from t =", "s"),
+            what(
+                &|o| {
+                    (o.outcome == Outcome::TimedOut && o.infeasible_at.is_none())
+                        .then_some(o.final_distance)
+                },
+                "still moving at t_f,",
+                "m short",
+            ),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        parts.push(format!("{case} ({seeds} {runs}: {})", ends.join(", ")));
+    }
+    let mut s = format!("the runs that fell short: {}", parts.join("; "));
+    if failed.iter().any(|o| o.stalled_at.is_some()) {
+        s.push_str(
+            "; a stalled run stops with every QP feasible where the relaxed heading CLF and the disk rows balance at a standstill, an equilibrium of the controller that no feasibility row removes (docs/method.md, section 11.4)",
+        );
+    }
+    s
+}
+
 /// The paper's claim for a closed-loop controller and our verdict with the
 /// large-gap flag: robot-regular's learned runs "all 8 feasible and reached"
 /// (Fig. 6); robot-irregular's "feasible, trap avoided, reached in most

@@ -4,6 +4,7 @@
 
 use std::fmt::Write as _;
 
+use crate::learn::Measured;
 use crate::learn::{LearnSettings, Trained, format_table};
 use crate::paper::section::{
     Block, Claim, Figure, OURS, PaperContext, ReportError, Section, cell, fact, gap_cell, heading,
@@ -13,7 +14,10 @@ use crate::paper::study::{
     PaperTable, Study, comparison_block, comparison_csv, coverage_claim, features_name,
     features_phrase, iteration_notes, scaled, suffix, train_timed,
 };
-use crate::paper::verdict::{compare_rate, compare_share, gap_note, measured, rate_gap, share_gap};
+use crate::paper::verdict::{
+    compare_rate, compare_share, interval_words, measured, rate_gap, share_gap, shortfall_note,
+};
+use crate::plot::thousands;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::training_scatter_with_boundary_svg;
 use crate::systems::unicycle::learning::RobotLearning;
@@ -296,7 +300,30 @@ fn table_claims(t: &TableOf<'_>) -> [Claim; 3] {
                 rate_gap(figure, ours.value)
             },
         )
+        .because(|| table_why(what, ours, figure, states))
     })
+}
+
+/// Why a table claim falls short, from its counts.
+fn table_why(what: &str, m: &Measured, figure: f64, paper_n: usize) -> String {
+    let interval = interval_words(m, figure, paper_n);
+    match what {
+        "in-band test rate" => format!(
+            "{} of {} in-band states inside H >= 0 went infeasible within the horizon; {interval}",
+            thousands(m.count),
+            thousands(m.of)
+        ),
+        "generalization rate" => format!(
+            "{} of {} states with H >= 0 in the generalization band, beyond the training band the surface was fitted on, went infeasible; {interval}",
+            thousands(m.count),
+            thousands(m.of)
+        ),
+        _ => format!(
+            "H < 0 on {} of {} states of the generalization band: the quadratic fitted inside the training band turns negative beyond it; {interval}",
+            thousands(m.of - m.count.min(m.of)),
+            thousands(m.of)
+        ),
+    }
 }
 
 /// The features as the model files name them: `z = (dx, dy, theta, v)`.
@@ -356,7 +383,7 @@ pub(super) fn tables_section(
         section.blocks.push(comparison_block(t.study, t.paper));
         section.blocks.push(study_note(t.study));
         section.blocks.extend(iteration_notes(t.study));
-        if let Some(g) = gap_note(&section.claims, t.id) {
+        if let Some(g) = shortfall_note(&section.claims, t.id) {
             section.blocks.push(g);
         }
         let _ = if t.default {
