@@ -86,31 +86,22 @@ pub struct StageTime {
 }
 
 /// Stage bookkeeping: `[k/N] name` on the console, wall time per stage.
-pub(crate) struct Stages<'a> {
+struct Stages<'a> {
     progress: &'a dyn Fn(&str),
     total: usize,
-    pub(crate) done: Vec<StageTime>,
+    done: Vec<StageTime>,
     current: Option<(String, Instant)>,
 }
 
-impl<'a> Stages<'a> {
-    pub(crate) fn new(progress: &'a dyn Fn(&str), total: usize) -> Self {
-        Self {
-            progress,
-            total,
-            done: Vec::new(),
-            current: None,
-        }
-    }
-
-    pub(crate) fn start(&mut self, name: &str) {
+impl Stages<'_> {
+    fn start(&mut self, name: &str) {
         self.finish();
         let k = self.done.len() + 1;
         (self.progress)(&format!("[{k}/{}] {name}", self.total));
         self.current = Some((name.to_owned(), Instant::now()));
     }
 
-    pub(crate) fn finish(&mut self) {
+    fn finish(&mut self) {
         if let Some((stage, t)) = self.current.take() {
             self.done.push(StageTime {
                 stage,
@@ -126,10 +117,37 @@ pub struct PaperContext<'a> {
     pub options: &'a ReproduceOptions,
     /// The run folder (every file written through it is in its manifest).
     pub folder: &'a RunFolder,
-    pub(crate) stages: RefCell<Stages<'a>>,
+    stages: RefCell<Stages<'a>>,
 }
 
-impl PaperContext<'_> {
+impl<'a> PaperContext<'a> {
+    /// The context of a run with `total` console stages, each announced to
+    /// `progress` as `[k/N] name`.
+    pub fn new(
+        options: &'a ReproduceOptions,
+        folder: &'a RunFolder,
+        progress: &'a dyn Fn(&str),
+        total: usize,
+    ) -> Self {
+        Self {
+            options,
+            folder,
+            stages: RefCell::new(Stages {
+                progress,
+                total,
+                done: Vec::new(),
+                current: None,
+            }),
+        }
+    }
+
+    /// Ends the last stage; the wall time of every stage, in order.
+    pub fn finish(self) -> Vec<StageTime> {
+        let mut stages = self.stages.into_inner();
+        stages.finish();
+        stages.done
+    }
+
     /// Starts the console stage `name` (ending the one before it).
     pub fn stage(&self, name: &str) {
         self.stages.borrow_mut().start(name);
@@ -287,8 +305,10 @@ pub struct SettingsItem {
 /// A table cell with an optional CSS class (`v-reproduced`, `v-better`, `v-short`, `gap`).
 #[derive(Clone, Debug)]
 pub struct Cell {
-    pub(crate) text: String,
-    pub(crate) class: &'static str,
+    /// The text (inline Markdown).
+    pub text: String,
+    /// Its CSS class (`v-short`, `gap`, ...; empty: none).
+    pub class: &'static str,
 }
 
 impl From<String> for Cell {

@@ -25,7 +25,6 @@
 //! contents, glossary, figures, timing, settings around the sections) and
 //! `render` (the document to HTML and Markdown).
 
-use std::cell::RefCell;
 use std::fmt::Write as _;
 use std::time::Instant;
 
@@ -39,7 +38,7 @@ pub use crate::paper::section::{Claim, ReportError, ReproduceOptions, StageTime,
 pub use crate::paper::verdict::fmt_rate;
 
 use crate::io::csv_table;
-use crate::paper::section::{Figure, PaperContext, Section, Stages, fact};
+use crate::paper::section::{Figure, PaperContext, Section, fact};
 
 /// Everything `reproduce` measured.
 #[derive(Clone, Debug)]
@@ -143,11 +142,7 @@ pub fn reproduce(
         }),
     )?;
     let total = stage_count();
-    let ctx = PaperContext {
-        options: opts,
-        folder: &folder,
-        stages: RefCell::new(Stages::new(progress, total)),
-    };
+    let ctx = PaperContext::new(opts, &folder, progress, total);
     let mut sections = Vec::new();
     for paper in SYSTEMS.iter().filter_map(|e| e.paper) {
         sections.extend((paper.run)(&ctx)?);
@@ -175,9 +170,7 @@ pub fn reproduce(
         .collect();
     // Everything but the page itself is written inside the last stage.
     write_files(&folder, &reproduction, &sections, &figures)?;
-    let mut stages = ctx.stages.into_inner();
-    stages.finish();
-    reproduction.stages = stages.done;
+    reproduction.stages = ctx.finish();
     reproduction.seconds = t0.elapsed().as_secs_f64();
     folder.write("results.json", reproduction.results_json()?.as_bytes())?;
     let doc = page::document(&reproduction, &sections);
