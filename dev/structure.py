@@ -10,7 +10,7 @@ Files are modules as rustc sees them (`src/a/b.rs` and `src/a/b/mod.rs` are
 `a::b`). An import is any `crate::x::y` path (in `use` lines or inline); it
 names the longest module prefix that exists. `#[cfg(test)]` modules and
 `tests.rs` files are left out of every count, because tests may reach across
-layers. The layer order is core < learn < plot < paper < systems < api < report.
+layers. The layer order is core < learn < plot < paper < scenario < systems < api < report.
 """
 
 import json
@@ -20,7 +20,7 @@ from pathlib import Path
 
 SRC = Path("src")
 # An edge from a layer to one listed after it points upward and is a defect.
-LAYERS = ["core", "learn", "plot", "paper", "systems", "api", "report"]
+LAYERS = ["core", "learn", "plot", "paper", "scenario", "systems", "api", "report"]
 
 
 def module_of(path: Path) -> str:

@@ -46,4 +46,5 @@ pub mod learn;
 pub mod paper;
 pub mod plot;
 pub mod report;
+pub mod scenario;
 pub mod systems;

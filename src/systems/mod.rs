@@ -16,73 +16,13 @@
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;
-use thiserror::Error;
 
-use crate::api::{AppError, Model, SystemScenario};
-use crate::paper::PaperExperiments;
+use crate::scenario::{AppError, Implied, ScenarioError, SystemEntry, SystemScenario};
 
 pub mod acc;
 pub mod car;
 pub mod expr;
 pub mod unicycle;
-
-/// How a scenario file without a top-level `system` key is recognised.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Implied {
-    /// Only by its `system` key.
-    Never,
-    /// By a top-level table of this name (`[road]`: the car).
-    ByTable(&'static str),
-    /// When no other row claims the file (the unicycle robot).
-    Otherwise,
-}
-
-/// A system's own measurements in `feasible bench` (`quick`: fewer repeats).
-pub type OwnBench = fn(bool) -> Result<Vec<crate::api::Measurement>, AppError>;
-
-/// Parses and checks scenario TOML of one system (text, source name).
-pub type ParseScenario = fn(&str, &str) -> Result<Box<dyn SystemScenario>, AppError>;
-
-/// One row of the registry: a system kind, how to recognise and parse its
-/// scenario files, and how to recognise and load its model files.
-///
-/// A new system registers by adding its row to [`SYSTEMS`]; the command
-/// line, the Python package and the loaders find it there.
-#[derive(Debug)]
-pub struct SystemEntry {
-    /// The value of a scenario file's top-level `system` key.
-    pub key: &'static str,
-    /// How a file without a `system` key is recognised.
-    pub implied: Implied,
-    /// Parses and checks scenario TOML (`source_name` names it in errors).
-    pub parse: ParseScenario,
-    /// Whether a model file (its JSON) is this system's (by its `features`,
-    /// or its `type`).
-    pub owns_model: fn(&serde_json::Value) -> bool,
-    /// Loads a model file of this system; `needed` says, in a wrong-kind
-    /// error, what the caller needs.
-    pub load_model: fn(&str, &str) -> Result<Model, AppError>,
-    /// How a model file of this system is named in wrong-kind errors
-    /// ("an overtaking model (car features)").
-    pub model_what: &'static str,
-    /// How a loaded model is named in mismatch errors ("an overtaking model").
-    pub model_kind: &'static str,
-    /// Short tag of its models (Python's `Model.kind`: "robot", "car", "acc").
-    pub model_tag: &'static str,
-    /// Its model files' feature names, for the message on a file of no system.
-    pub model_features_hint: fn() -> String,
-    /// The canonical key of a `--features` choice of this system, if it is one.
-    pub feature_key: fn(&str) -> Option<&'static str>,
-    /// Its `--features` choices, for the message on an unknown one (`None`: it has none).
-    pub features_hint: fn() -> Option<String>,
-    /// Its own measurements in `feasible bench` (`quick`: fewer repeats),
-    /// beside the ones every system gets; `None`: none.
-    pub bench: Option<OwnBench>,
-    /// Its experiments of `feasible reproduce` (the paper's tables and
-    /// figures, or an example beside them), run in registry order; `None`:
-    /// it takes no part in the reproduction.
-    pub paper: Option<PaperExperiments>,
-}
 
 /// The registry: every system kind, in the order messages list them.
 pub const SYSTEMS: &[&SystemEntry] = &[
@@ -91,6 +31,17 @@ pub const SYSTEMS: &[&SystemEntry] = &[
     &acc::system::ENTRY,
     &expr::system::ENTRY,
 ];
+
+/// Loads a built-in scenario by name or a TOML file by path.
+pub fn load(name_or_path: &str) -> Result<Box<dyn SystemScenario>, AppError> {
+    let (text, name, entry) = scenario_source(name_or_path)?;
+    (entry.parse)(&text, &name)
+}
+
+/// Parses scenario TOML of any system (`source_name` names it in errors).
+pub fn from_toml(text: &str, source_name: &str) -> Result<Box<dyn SystemScenario>, AppError> {
+    (system_of(text, source_name)?.parse)(text, source_name)
+}
 
 /// The registry row of system `key`.
 pub fn entry(key: &str) -> Option<&'static SystemEntry> {
@@ -159,69 +110,6 @@ pub fn builtin_names() -> String {
         .map(|b| b.name)
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// Errors loading or validating a scenario.
-#[derive(Debug, Error)]
-pub enum ScenarioError {
-    /// Neither a built-in name nor a readable file.
-    #[error(
-        "unknown scenario '{name}': not a built-in ({builtins}) and not a readable file ({reason}){suggestion}"
-    )]
-    Unknown {
-        /// What was asked for.
-        name: String,
-        /// The built-in names.
-        builtins: String,
-        /// Why the file could not be read.
-        reason: String,
-        /// "; did you mean ...?" or empty.
-        suggestion: String,
-    },
-    /// TOML syntax or schema error (the message carries the line and column).
-    #[error("{source_name}: {message}")]
-    Parse {
-        /// File or built-in name.
-        source_name: String,
-        /// The parser's message.
-        message: String,
-    },
-    /// A value is out of range.
-    #[error("{source_name}: field `{field}` = {value}: {expected}")]
-    Invalid {
-        /// File or built-in name.
-        source_name: String,
-        /// Dotted field path.
-        field: String,
-        /// The offending value, printed.
-        value: String,
-        /// What was expected.
-        expected: String,
-    },
-    /// An expression does not compile (the message names the field and the column).
-    #[error("{source_name}: {message}")]
-    Expression {
-        /// File or built-in name.
-        source_name: String,
-        /// The compiler's message.
-        message: String,
-    },
-    /// The scenario is for another system than the command expects.
-    #[error("{source_name} is a {found} scenario; expected a {expected} scenario")]
-    WrongSystem {
-        /// File or built-in name.
-        source_name: String,
-        /// Its system.
-        found: &'static str,
-        /// The system expected.
-        expected: &'static str,
-    },
-}
-
-impl From<ScenarioError> for crate::paper::ReportError {
-    fn from(e: ScenarioError) -> Self {
-        crate::paper::ReportError::System(Box::new(e))
-    }
 }
 
 /// Levenshtein distance, for "did you mean".
@@ -407,145 +295,6 @@ fn check_lengths(
         _ => {}
     }
     Ok(())
-}
-
-/// Checks on the numbers of a scenario, naming the field and the source in errors.
-pub struct Checker<'a> {
-    /// File or built-in name.
-    pub source_name: &'a str,
-}
-
-/// Largest magnitude accepted for any number of a scenario (lengths, times,
-/// gains, angles): beyond it products in the rows and figures overflow.
-pub const MAX_MAGNITUDE: f64 = 1e9;
-
-impl Checker<'_> {
-    /// The error for `field`.
-    pub fn invalid(
-        &self,
-        field: &str,
-        value: impl std::fmt::Display,
-        expected: &str,
-    ) -> ScenarioError {
-        ScenarioError::Invalid {
-            source_name: self.source_name.to_owned(),
-            field: field.to_owned(),
-            value: value.to_string(),
-            expected: expected.to_owned(),
-        }
-    }
-
-    /// A label horizon in `1..=`[`crate::learn::problem::MAX_HORIZON`].
-    pub fn horizon(&self, field: &str, n: usize) -> Result<(), ScenarioError> {
-        crate::learn::problem::check_horizon(n).map_err(|_| {
-            self.invalid(
-                field,
-                n,
-                &format!("1 to {} steps", crate::learn::problem::MAX_HORIZON),
-            )
-        })
-    }
-
-    /// Finite and of magnitude at most [`MAX_MAGNITUDE`].
-    pub fn finite(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v.abs() <= MAX_MAGNITUDE {
-            Ok(())
-        } else {
-            Err(self.invalid(
-                field,
-                format!("{v:?}"),
-                "a finite number of magnitude at most 1e9",
-            ))
-        }
-    }
-
-    /// Finite and `> 0`.
-    pub fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        if v > 0.0 {
-            Ok(())
-        } else {
-            Err(self.invalid(field, v, "a positive number"))
-        }
-    }
-
-    /// Finite and `>= 0`.
-    pub fn non_negative(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        if v >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.invalid(field, v, "a number >= 0"))
-        }
-    }
-
-    /// A finite interval `[low, high]` with `low <= high`.
-    pub fn interval(&self, field: &str, r: [f64; 2]) -> Result<(), ScenarioError> {
-        self.finite(&format!("{field}[0]"), r[0])?;
-        self.finite(&format!("{field}[1]"), r[1])?;
-        if r[0] <= r[1] {
-            Ok(())
-        } else {
-            Err(self.invalid(
-                field,
-                format!("{r:?}"),
-                "an interval [low, high] with low <= high",
-            ))
-        }
-    }
-
-    /// `Ok` when `holds`, else the error for `field` = `value`.
-    pub fn require(
-        &self,
-        holds: bool,
-        field: &str,
-        value: impl std::fmt::Display,
-        expected: &str,
-    ) -> Result<(), ScenarioError> {
-        if holds {
-            Ok(())
-        } else {
-            Err(self.invalid(field, value, expected))
-        }
-    }
-
-    /// Finite and within `[low, high]` (`expected` says so in words).
-    pub fn within(
-        &self,
-        field: &str,
-        v: f64,
-        [low, high]: [f64; 2],
-        expected: &str,
-    ) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        self.require((low..=high).contains(&v), field, v, expected)
-    }
-
-    /// A count of at least `min`.
-    pub fn at_least(&self, field: &str, n: usize, min: usize) -> Result<(), ScenarioError> {
-        self.require(n >= min, field, n, &format!("at least {min}"))
-    }
-
-    /// `check` on each `(names[i], values[i])`.
-    pub fn each(
-        &self,
-        names: &[&str],
-        values: &[f64],
-        check: fn(&Self, &str, f64) -> Result<(), ScenarioError>,
-    ) -> Result<(), ScenarioError> {
-        for (name, v) in names.iter().zip(values) {
-            check(self, name, *v)?;
-        }
-        Ok(())
-    }
-
-    /// Every entry finite.
-    pub fn all_finite(&self, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
-        for (i, x) in v.iter().enumerate() {
-            self.finite(&format!("{field}[{i}]"), *x)?;
-        }
-        Ok(())
-    }
 }
 
 #[cfg(test)]

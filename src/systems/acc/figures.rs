@@ -3,10 +3,10 @@
 //! set with bounded braking, `z - T v - (v - v0)² / (2 cd g) >= 0`.
 
 use super::{AccFeatures, AccScenario, Headway};
-use feasible::api::RunRecord;
 use feasible::core::barrier::{Hocbf, HocbfError};
 use feasible::core::learned::{FeatureMap, Hypersurface};
 use feasible::plot::{Dash, PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
+use feasible::scenario::RunRecord;
 
 /// Speed, gap, headway margin and force (in units of `m g`) against time,
 /// with their bounds; a run cut short by an infeasible QP ends in a red cross.

@@ -12,7 +12,8 @@ use feasible::core::simulate::{AllActive, RunSpec, SimError, StallRule, Trajecto
 use feasible::core::system::{ControlAffine, Scalar};
 use feasible::learn::LearnSettings;
 use feasible::learn::problem::BoxLearning;
-use feasible::systems::{Checker, ScenarioError, parse_toml};
+use feasible::scenario::{Checker, ScenarioError};
+use feasible::systems::parse_toml;
 use serde::{Deserialize, Serialize};
 
 pub mod figures;

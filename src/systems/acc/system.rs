@@ -2,17 +2,18 @@
 //! [`AccScenario`], written against the public API only, as a user's own
 //! system registers (`examples/acc.rs` compiles it outside the crate).
 
-use feasible::api::{
-    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
-    features_of, first_qps_of, label_values, no_run_options, rows_of, sample_values, typed_model,
-};
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Trajectory;
 use feasible::learn::feedback::{LearnSettings, Progress, train};
 use feasible::learn::metrics::{Evaluation, evaluate_with};
 use feasible::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
 use feasible::learn::problem::Region;
-use feasible::systems::{Implied, SystemEntry, model_file_features, model_text_system};
+use feasible::scenario::{
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    features_of, first_qps_of, label_values, no_run_options, rows_of, sample_values, typed_model,
+};
+use feasible::scenario::{Implied, SystemEntry};
+use feasible::systems::{model_file_features, model_text_system};
 
 use super::{ACC_FEATURES, AccScenario};
 
@@ -145,7 +146,7 @@ impl SystemScenario for AccScenario {
         horizon: Option<usize>,
         model: Option<&Model>,
     ) -> Result<Vec<i8>, AppError> {
-        feasible::api::check_horizon(horizon)?;
+        feasible::scenario::check_horizon(horizon)?;
         let model = model.map(|m| self.acc_model(m)).transpose()?;
         let h = model.map(Model::hypersurfaces).unwrap_or_default();
         label_values(&self.learning()?, values, &h, horizon)
@@ -192,7 +193,7 @@ impl SystemScenario for AccScenario {
         })
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
-        feasible::api::check_samples(samples)?;
+        feasible::scenario::check_samples(samples)?;
         let until = model.settings().test_until_admissible;
         let model = self.acc_model(model)?;
         Ok(evaluate_with(

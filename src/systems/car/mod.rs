@@ -12,7 +12,7 @@
 //! - [`learning`]: sampled situations, labels, the model file.
 //! - [`run`]: the closed loop, its report and figures.
 //! - [`paper`]: its experiment of `feasible reproduce` (Fig. 8).
-//! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]).
+//! - [`system`]: its row of the registry ([`crate::scenario::SystemScenario`]).
 
 pub mod features;
 pub mod learning;

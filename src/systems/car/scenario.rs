@@ -9,10 +9,11 @@ use serde::{Deserialize, Serialize};
 use crate::learn::feedback::{Combine, IterationCounts, LearnSettings};
 
 use crate::learn::svm::SvmParams;
+use crate::scenario::{Checker, ScenarioError};
 use crate::systems::car::features::CarFeatures;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::unicycle::RobotLimits;
-use crate::systems::{Checker, ScenarioError, parse_toml, scenario_text};
+use crate::systems::{parse_toml, scenario_text};
 
 /// The road: `lanes` lanes of `lane_width` from `right_edge` leftwards.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -3,20 +3,21 @@
 
 use std::path::Path;
 
-use crate::api::{
+use crate::learn::feedback::{LearnSettings, Progress, train};
+use crate::learn::metrics::{Evaluation, evaluate_with};
+use crate::learn::problem::{LearningProblem, Region};
+use crate::scenario::{
     AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
     features_of, first_qps_of, label_values, no_run_options, pretty_json, rows_of, sample_values,
     typed_model, write_file,
 };
-use crate::learn::feedback::{LearnSettings, Progress, train};
-use crate::learn::metrics::{Evaluation, evaluate_with};
-use crate::learn::problem::{LearningProblem, Region};
+use crate::scenario::{Implied, SystemEntry};
 use crate::systems::car::features::CarFeatures;
 use crate::systems::car::learning::{CarLearning, CarType, car_model_file, load_car_model};
 use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};
 use crate::systems::car::scenario::DrivingScenario;
+use crate::systems::model_file_features;
 use crate::systems::unicycle::Unicycle;
-use crate::systems::{Implied, SystemEntry, model_file_features};
 
 /// The registry row of the overtaking car.
 pub static ENTRY: SystemEntry = SystemEntry {
@@ -88,7 +89,7 @@ impl SystemScenario for DrivingScenario {
         horizon: Option<usize>,
         model: Option<&Model>,
     ) -> Result<Vec<i8>, AppError> {
-        crate::api::check_horizon(horizon)?;
+        crate::scenario::check_horizon(horizon)?;
         let model = model.map(|m| self.car_model(m)).transpose()?;
         let h = model.map(Model::hypersurfaces).unwrap_or_default();
         label_values(
@@ -138,7 +139,7 @@ impl SystemScenario for DrivingScenario {
         })
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
-        crate::api::check_samples(samples)?;
+        crate::scenario::check_samples(samples)?;
         let until = model.settings().test_until_admissible;
         let model = self.car_model(model)?;
         Ok(evaluate_with(

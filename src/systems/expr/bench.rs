@@ -5,10 +5,10 @@
 
 use std::time::Instant;
 
-use crate::api::{AppError, Measurement, Timing};
 use crate::core::barrier::{BarrierFunction, Hocbf};
 use crate::core::system::{ControlAffine, Scalar};
 use crate::learn::problem::{Region, sample_many};
+use crate::scenario::{AppError, Measurement, Timing};
 use crate::systems::parse_toml;
 
 use super::{SystemSpec, compile_typed};

@@ -1,10 +1,10 @@
 //! The figure of an expression-defined run: states, controls with their
 //! box, and the smallest clearance over the obstacles, against time.
 
-use crate::api::RunRecord;
 use crate::core::barrier::BarrierFunction;
 use crate::core::controller::InputBounds;
 use crate::plot::{PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
+use crate::scenario::RunRecord;
 
 use super::Compiled;
 

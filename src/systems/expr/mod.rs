@@ -47,7 +47,8 @@ use crate::core::expr::{Binding, Expr, ExprVector, MAX_STACK, Scope};
 use crate::core::learned::MAX_FEATURES;
 use crate::core::system::ControlAffine;
 use crate::learn::problem::{BoxLearning, LearningProblem, SampleCondition};
-use crate::systems::{Checker, ScenarioError, parse_toml};
+use crate::scenario::{Checker, ScenarioError};
+use crate::systems::parse_toml;
 
 use model::{
     ExprBarrier, ExprClf, ExprDynamics, ExprFeatures, ExprGoal, ExprLearning, ExprPlant,

@@ -6,10 +6,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::api::{
-    AppError, FirstQp, LearnedRows, RunRecord, features_of, first_qps_of, label_values, rows_of,
-    sample_values,
-};
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
 use crate::core::simulate::{AllActive, RunSpec, StallRule, simulate, trajectory_csv};
@@ -18,6 +14,10 @@ use crate::learn::feedback::{Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
 use crate::learn::model::{ModelFile, ModelMeta, model_file};
 use crate::learn::problem::Region;
+use crate::scenario::{
+    AppError, FirstQp, LearnedRows, RunRecord, features_of, first_qps_of, label_values, rows_of,
+    sample_values,
+};
 
 use super::Compiled;
 
@@ -77,7 +77,7 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
     fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError>;
     /// `n` states of `region` from `seed` (rows of the states).
     fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError>;
-    /// [`crate::api::first_qps_of`] on the learning problem.
+    /// [`crate::scenario::first_qps_of`] on the learning problem.
     fn first_qps(&self, values: &[f64], keep: Option<&mut Vec<FirstQp>>)
     -> Result<usize, AppError>;
     /// Features `z` (n × D) of the states `values`.

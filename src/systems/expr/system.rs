@@ -1,15 +1,15 @@
 //! The registry row of expression-defined systems: [`SystemScenario`] for
 //! [`ExprScenario`], forwarding to its compiled [`super::ExprOps`].
 
-use crate::api::{
-    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
-    check_horizon, check_samples, no_run_options, typed_model,
-};
 use crate::learn::feedback::{LearnSettings, Progress};
 use crate::learn::metrics::Evaluation;
 use crate::learn::model::{ModelError, ModelFile, read_text};
 use crate::learn::problem::Region;
-use crate::systems::{Implied, SystemEntry};
+use crate::scenario::{
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
+    check_horizon, check_samples, no_run_options, typed_model,
+};
+use crate::scenario::{Implied, SystemEntry};
 
 use super::{ExprScenario, ExprType};
 

@@ -12,7 +12,7 @@ use std::borrow::Cow;
 use rand::{Rng, RngExt};
 
 use crate::learn::problem::{LearningProblem, Region, Situation};
-use crate::systems::ScenarioError;
+use crate::scenario::ScenarioError;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::obstacle::RobotObstacle;

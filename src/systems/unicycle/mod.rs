@@ -13,7 +13,7 @@
 //! - [`figures`]: maps, controls and training scatters (paper Figs. 4–7);
 //! - [`montecarlo`]: random maps against baseline controllers;
 //! - [`paper`]: its experiments of `feasible reproduce` (Tables I–II, Figs. 4–7).
-//! - [`system`]: its row of the registry ([`crate::api::SystemScenario`]):
+//! - [`system`]: its row of the registry ([`crate::scenario::SystemScenario`]):
 //!   `simulate` into a folder, the random-map study.
 
 pub mod dynamics;

@@ -5,6 +5,8 @@
 use crate::learn::LearnSettings;
 use crate::learn::feedback::Trained;
 use crate::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
+use crate::scenario::ScenarioError;
+use crate::systems::model_system;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::features::learned_row;
@@ -12,7 +14,6 @@ use crate::systems::unicycle::learning::RobotLearning;
 use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::run::TypeConstraint;
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
-use crate::systems::{ScenarioError, model_system};
 
 /// A robot model file: the obstacle type is its disks.
 pub type RobotModel = ModelFile<ObstacleType>;
@@ -112,7 +113,7 @@ pub fn constraint_for(
 /// `docs/method.md`, sections 8.6 and 8.7). Uses each surface's `p_h`.
 ///
 /// ```no_run
-/// use feasible::api::Model;
+/// use feasible::scenario::Model;
 /// use feasible::systems::unicycle::model::learned_rows_at;
 /// use feasible::systems::unicycle::scenario::ObstacleType;
 /// # fn main() -> Result<(), Box<dyn std::error::Error>> {

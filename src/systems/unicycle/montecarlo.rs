@@ -54,7 +54,7 @@ use crate::core::controller::ControlError;
 use crate::core::plant::Label;
 use crate::core::simulate::SimError;
 use crate::learn::problem::{Region, label_all, sample_many};
-use crate::systems::ScenarioError;
+use crate::scenario::ScenarioError;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::learning::RobotLearning;
 use crate::systems::unicycle::plant::ControllerSettings;
@@ -549,7 +549,7 @@ pub struct MonteCarloResult {
     pub summaries: Vec<ControllerSummary>,
 }
 
-pub use crate::api::MAX_EPISODES;
+pub use crate::scenario::MAX_EPISODES;
 
 /// `Ok` for `1..=`[`MAX_EPISODES`] episodes (checked by [`run`]; callers
 /// check before training their controllers).

@@ -8,12 +8,13 @@
 //! checks every number before anything runs, naming the field.
 
 use crate::learn::LearnSettings;
+use crate::scenario::{Checker, ScenarioError};
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::plant::{ControllerSettings, Gains, RobotLimits};
 use crate::systems::unicycle::rows::ActiveDisk;
-use crate::systems::{Checker, ScenarioError, parse_toml, scenario_text};
+use crate::systems::{parse_toml, scenario_text};
 use serde::{Deserialize, Serialize};
 
 /// Largest number of simulation steps `t_f / dt`.

@@ -5,17 +5,19 @@
 
 use std::path::Path;
 
-use crate::api::{
-    AppError, Event, Events, FirstQp, LearnedRows, Model, ModelSource, MonteCarloOptions,
-    MonteCarloReport, ObstacleInfo, RunRecord, SimOptions, SimulateReport, SystemScenario,
-    TrainedModel, first_qps_of, label_values, pretty_json as pretty, sample_values, typed_model,
-    write_file,
-};
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Plant;
 use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
 use crate::learn::problem::{LearningProblem, Region};
+use crate::scenario::{
+    AppError, Event, Events, FirstQp, LearnedRows, Model, ModelSource, MonteCarloOptions,
+    MonteCarloReport, ObstacleInfo, RunRecord, SimOptions, SimulateReport, SystemScenario,
+    TrainedModel, first_qps_of, label_values, pretty_json as pretty, sample_values, typed_model,
+    write_file,
+};
+use crate::scenario::{Implied, SystemEntry};
+use crate::systems::model_file_features;
 use crate::systems::unicycle::dynamics::Unicycle;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::{
@@ -30,7 +32,6 @@ use crate::systems::unicycle::montecarlo as mc;
 use crate::systems::unicycle::obstacle::RobotObstacle;
 use crate::systems::unicycle::run::{RobotRun, RunSpec, TypeConstraint, simulate, trajectory_csv};
 use crate::systems::unicycle::scenario::{ObstacleType, Scenario, type_disks_at};
-use crate::systems::{Implied, SystemEntry, model_file_features};
 
 /// The registry row of the unicycle robot.
 pub static ENTRY: SystemEntry = SystemEntry {
@@ -254,7 +255,7 @@ impl SystemScenario for Scenario {
         horizon: Option<usize>,
         model: Option<&Model>,
     ) -> Result<Vec<i8>, AppError> {
-        crate::api::check_horizon(horizon)?;
+        crate::scenario::check_horizon(horizon)?;
         let model = model.map(|m| self.robot_model(m)).transpose()?;
         let (p, h) = self.problem(model, horizon)?;
         label_values(&p, values, &h, None)
@@ -325,7 +326,7 @@ impl SystemScenario for Scenario {
         Ok(())
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
-        crate::api::check_samples(samples)?;
+        crate::scenario::check_samples(samples)?;
         let until = model.settings().test_until_admissible;
         let (p, h) = self.problem(Some(self.robot_model(model)?), None)?;
         Ok(evaluate_with(&p, &h, samples, samples, until, seed)?)
@@ -405,7 +406,7 @@ impl SystemScenario for Scenario {
     }
     fn model_features(&self, model: &Model, values: &[f64]) -> Result<Vec<f64>, AppError> {
         let (p, _) = self.problem(Some(self.robot_model(model)?), None)?;
-        Ok(crate::api::features_of(&p, values))
+        Ok(crate::scenario::features_of(&p, values))
     }
     fn learned_rows(&self, model: &Model, values: &[f64]) -> Result<LearnedRows, AppError> {
         let m = self.robot_model(model)?;
@@ -538,7 +539,7 @@ pub fn montecarlo(
     let mixed;
     let scenario: &Scenario = match &opts.mix {
         Some(name) => {
-            let loaded = crate::api::load(name)?;
+            let loaded = crate::systems::load(name)?;
             for w in loaded.warnings() {
                 events(Event::Warning(&w));
             }

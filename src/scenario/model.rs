@@ -83,33 +83,6 @@ impl Model {
         }
     }
 
-    /// Loads a model file of any system, told apart by its `features`.
-    pub fn load(path: &str) -> Result<Self, AppError> {
-        let text = read_text(path)?;
-        let value: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| ModelError::Parse {
-                path: path.to_owned(),
-                message: e.to_string(),
-            })?;
-        let features = model_file_features(&value);
-        match model_system(&value) {
-            Some(entry) => (entry.load_model)(path, entry.model_kind),
-            None => {
-                let hints: Vec<String> =
-                    SYSTEMS.iter().map(|e| (e.model_features_hint)()).collect();
-                Err(ModelError::Invalid {
-                    path: path.to_owned(),
-                    field: "features".into(),
-                    message: format!(
-                        "{features:?} are the features of no system's model ({})",
-                        hints.join("; ")
-                    ),
-                }
-                .into())
-            }
-        }
-    }
-
     /// The typed file, when it is a `ModelFile<T>` (its system's obstacle type `T`).
     pub fn file<T: 'static>(&self) -> Option<&ModelFile<T>> {
         self.file.as_any().downcast_ref()
