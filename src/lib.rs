@@ -30,9 +30,13 @@
 //!
 //! Data flows one way: [`core`] (system → barriers and CLFs → QP → controller
 //! → learned row → plant → simulation) → [`learn`] (sampling and labels → SVM
-//! → feedback loop → metrics → model file) → [`systems`] (the unicycle robot,
-//! the overtaking car and adaptive cruise control as instances) → [`report`]
-//! (figures, `reproduce`, benchmarks). [`io`] writes files atomically.
+//! → feedback loop → metrics → model file) → [`plot`] (SVG figures from plain
+//! data) → [`paper`] (what an experiment of `reproduce` returns) →
+//! [`scenario`] (the interface a system implements) → [`systems`] (the
+//! unicycle robot, the overtaking car, adaptive cruise control and systems
+//! from expressions, and their registry) → [`api`] (entry points that look
+//! systems up) → [`report`] (`reproduce`'s page, benchmarks). [`io`] writes
+//! files atomically.
 #![deny(missing_docs)]
 
 // Lets `systems::acc`, written as a user's own system would be, name the

@@ -13,6 +13,7 @@
 //! evaluated on the same scalars, so user systems differentiate like built-in ones.
 
 pub mod barrier;
+pub mod check;
 pub mod clf;
 pub mod composed;
 pub mod controller;

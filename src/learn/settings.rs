@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::core::check::Fields;
 use crate::core::controller::ControlError;
 use crate::core::learned::SurfaceError;
 use crate::learn::svm::{SvmError, SvmParams};
@@ -224,73 +225,49 @@ impl LearnSettings {
 
     /// Checks the settings.
     pub fn validate(&self) -> Result<(), LearnError> {
-        let bad = |field: &str, value: String, expected: &str| LearnError::Settings {
+        let ck = Fields::new(|field: &str, value, expected: &str| LearnError::Settings {
             field: field.to_owned(),
             value,
             expected: expected.to_owned(),
-        };
-        if !(self.eps.is_finite() && self.eps > 0.0 && self.eps < 1.0) {
-            return Err(bad("eps", self.eps.to_string(), "a number in (0, 1)"));
-        }
-        if !(self.confidence.is_finite() && (0.0..1.0).contains(&self.confidence)) {
-            return Err(bad(
-                "confidence",
-                self.confidence.to_string(),
-                "a number in [0, 1)",
-            ));
-        }
-        if self.max_iterations == 0 {
-            return Err(bad("max_iterations", "0".into(), "at least 1"));
-        }
-        if self.schedule.is_empty() {
-            return Err(bad("schedule", "[]".into(), "at least one iteration"));
-        }
+        });
+        ck.finite("eps", self.eps)?;
+        ck.require(
+            self.eps > 0.0 && self.eps < 1.0,
+            "eps",
+            self.eps,
+            "a number in (0, 1)",
+        )?;
+        ck.finite("confidence", self.confidence)?;
+        ck.require(
+            (0.0..1.0).contains(&self.confidence),
+            "confidence",
+            self.confidence,
+            "a number in [0, 1)",
+        )?;
+        ck.at_least("max_iterations", self.max_iterations, 1)?;
+        ck.require(
+            !self.schedule.is_empty(),
+            "schedule",
+            "[]",
+            "at least one iteration",
+        )?;
         for (i, c) in self.schedule.iter().enumerate() {
-            if c.rate_samples == 0 || c.train < 2 || c.accuracy < 2 {
-                return Err(bad(
-                    &format!("schedule[{i}]"),
-                    format!("{c:?}"),
-                    "rate_samples >= 1, train >= 2 and accuracy >= 2",
-                ));
+            ck.require(
+                c.rate_samples >= 1 && c.train >= 2 && c.accuracy >= 2,
+                &format!("schedule[{i}]"),
+                format!("{c:?}"),
+                "rate_samples >= 1, train >= 2 and accuracy >= 2",
+            )?;
+        }
+        ck.at_least("test_samples", self.test_samples, 1)?;
+        ck.at_least("generalization_samples", self.generalization_samples, 1)?;
+        ck.share("boundary_share", self.boundary_share)?;
+        ck.positive("boundary_width", self.boundary_width)?;
+        ck.share("fresh_negative_share", self.fresh_negative_share)?;
+        if let Some(scale) = &self.feature_scale {
+            for (i, &v) in scale.iter().enumerate() {
+                ck.positive(&format!("feature_scale[{i}]"), v)?;
             }
-        }
-        if self.test_samples == 0 {
-            return Err(bad("test_samples", "0".into(), "at least 1"));
-        }
-        if self.generalization_samples == 0 {
-            return Err(bad("generalization_samples", "0".into(), "at least 1"));
-        }
-        if !(self.boundary_share.is_finite() && (0.0..=1.0).contains(&self.boundary_share)) {
-            return Err(bad(
-                "boundary_share",
-                self.boundary_share.to_string(),
-                "a number in [0, 1]",
-            ));
-        }
-        if !(self.boundary_width.is_finite() && self.boundary_width > 0.0) {
-            return Err(bad(
-                "boundary_width",
-                self.boundary_width.to_string(),
-                "a positive number",
-            ));
-        }
-        if !(self.fresh_negative_share.is_finite()
-            && (0.0..=1.0).contains(&self.fresh_negative_share))
-        {
-            return Err(bad(
-                "fresh_negative_share",
-                self.fresh_negative_share.to_string(),
-                "a number in [0, 1]",
-            ));
-        }
-        if let Some(s) = &self.feature_scale
-            && let Some(i) = s.iter().position(|v| !(v.is_finite() && *v > 0.0))
-        {
-            return Err(bad(
-                &format!("feature_scale[{i}]"),
-                s[i].to_string(),
-                "a positive number",
-            ));
         }
         self.svm.validate()?;
         Ok(())

@@ -167,30 +167,54 @@ impl From<ScenarioError> for crate::paper::ReportError {
     }
 }
 
-/// Checks on the numbers of a scenario, naming the field and the source in errors.
+/// Checks on the numbers of a scenario, naming the field and the source in
+/// errors: the generic [`Fields`] checks (through `Deref`) and the ones of
+/// scenarios.
 pub struct Checker<'a> {
     /// File or built-in name.
     pub source_name: &'a str,
+    fields: Fields<'a, ScenarioError>,
 }
 
-/// Largest magnitude accepted for any number of a scenario (lengths, times,
-/// gains, angles): beyond it products in the rows and figures overflow.
-pub const MAX_MAGNITUDE: f64 = 1e9;
+pub use crate::core::check::{Fields, MAX_MAGNITUDE};
+
+/// The checks of the scenario `source_name` (file or built-in name).
+pub fn checker(source_name: &str) -> Checker<'_> {
+    Checker {
+        source_name,
+        fields: Fields::new(move |field, value, expected| ScenarioError::Invalid {
+            source_name: source_name.to_owned(),
+            field: field.to_owned(),
+            value,
+            expected: expected.to_owned(),
+        }),
+    }
+}
+
+impl<'a> std::ops::Deref for Checker<'a> {
+    type Target = Fields<'a, ScenarioError>;
+    fn deref(&self) -> &Self::Target {
+        &self.fields
+    }
+}
 
 impl Checker<'_> {
-    /// The error for `field`.
-    pub fn invalid(
-        &self,
-        field: &str,
-        value: impl std::fmt::Display,
-        expected: &str,
-    ) -> ScenarioError {
-        ScenarioError::Invalid {
-            source_name: self.source_name.to_owned(),
-            field: field.to_owned(),
-            value: value.to_string(),
-            expected: expected.to_owned(),
-        }
+    /// The learning settings `s` of the table `table` (`training.learning`):
+    /// their own checks, each error naming the field under `table`.
+    pub fn learn_settings(&self, table: &str, s: &LearnSettings) -> Result<(), ScenarioError> {
+        s.validate().map_err(|e| match e {
+            LearnError::Settings {
+                field,
+                value,
+                expected,
+            } => self.invalid(&format!("{table}.{field}"), value, &expected),
+            LearnError::Svm(e) => self.invalid(
+                &format!("{table}.svm_c/k1/k2/negative_weight"),
+                e,
+                "valid SVM parameters",
+            ),
+            other => self.invalid(table, other, "valid learning settings"),
+        })
     }
 
     /// A label horizon in `1..=`[`crate::learn::problem::MAX_HORIZON`].
@@ -202,106 +226,5 @@ impl Checker<'_> {
                 &format!("1 to {} steps", crate::learn::problem::MAX_HORIZON),
             )
         })
-    }
-
-    /// Finite and of magnitude at most [`MAX_MAGNITUDE`].
-    pub fn finite(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v.abs() <= MAX_MAGNITUDE {
-            Ok(())
-        } else {
-            Err(self.invalid(
-                field,
-                format!("{v:?}"),
-                "a finite number of magnitude at most 1e9",
-            ))
-        }
-    }
-
-    /// Finite and `> 0`.
-    pub fn positive(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        if v > 0.0 {
-            Ok(())
-        } else {
-            Err(self.invalid(field, v, "a positive number"))
-        }
-    }
-
-    /// Finite and `>= 0`.
-    pub fn non_negative(&self, field: &str, v: f64) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        if v >= 0.0 {
-            Ok(())
-        } else {
-            Err(self.invalid(field, v, "a number >= 0"))
-        }
-    }
-
-    /// A finite interval `[low, high]` with `low <= high`.
-    pub fn interval(&self, field: &str, r: [f64; 2]) -> Result<(), ScenarioError> {
-        self.finite(&format!("{field}[0]"), r[0])?;
-        self.finite(&format!("{field}[1]"), r[1])?;
-        if r[0] <= r[1] {
-            Ok(())
-        } else {
-            Err(self.invalid(
-                field,
-                format!("{r:?}"),
-                "an interval [low, high] with low <= high",
-            ))
-        }
-    }
-
-    /// `Ok` when `holds`, else the error for `field` = `value`.
-    pub fn require(
-        &self,
-        holds: bool,
-        field: &str,
-        value: impl std::fmt::Display,
-        expected: &str,
-    ) -> Result<(), ScenarioError> {
-        if holds {
-            Ok(())
-        } else {
-            Err(self.invalid(field, value, expected))
-        }
-    }
-
-    /// Finite and within `[low, high]` (`expected` says so in words).
-    pub fn within(
-        &self,
-        field: &str,
-        v: f64,
-        [low, high]: [f64; 2],
-        expected: &str,
-    ) -> Result<(), ScenarioError> {
-        self.finite(field, v)?;
-        self.require((low..=high).contains(&v), field, v, expected)
-    }
-
-    /// A count of at least `min`.
-    pub fn at_least(&self, field: &str, n: usize, min: usize) -> Result<(), ScenarioError> {
-        self.require(n >= min, field, n, &format!("at least {min}"))
-    }
-
-    /// `check` on each `(names[i], values[i])`.
-    pub fn each(
-        &self,
-        names: &[&str],
-        values: &[f64],
-        check: fn(&Self, &str, f64) -> Result<(), ScenarioError>,
-    ) -> Result<(), ScenarioError> {
-        for (name, v) in names.iter().zip(values) {
-            check(self, name, *v)?;
-        }
-        Ok(())
-    }
-
-    /// Every entry finite.
-    pub fn all_finite(&self, field: &str, v: &[f64]) -> Result<(), ScenarioError> {
-        for (i, x) in v.iter().enumerate() {
-            self.finite(&format!("{field}[{i}]"), *x)?;
-        }
-        Ok(())
     }
 }

@@ -12,7 +12,7 @@ use feasible::core::simulate::{AllActive, RunSpec, SimError, StallRule, Trajecto
 use feasible::core::system::{ControlAffine, Scalar};
 use feasible::learn::LearnSettings;
 use feasible::learn::problem::BoxLearning;
-use feasible::scenario::{Checker, ScenarioError};
+use feasible::scenario::{Fields, ScenarioError, checker};
 use feasible::systems::parse_toml;
 use serde::{Deserialize, Serialize};
 
@@ -51,10 +51,10 @@ impl AccScenario {
     /// Parses a scenario (`name` names it in errors) and checks every number.
     pub fn from_toml(text: &str, name: &str) -> Result<Self, ScenarioError> {
         let s: Self = parse_toml(text, name)?;
-        let ck = Checker { source_name: name };
+        let ck = checker(name);
         let names = ["dt", "t_f", "m", "g", "headway", "k", "clf_eps", "force[0]"];
         let values = [s.dt, s.t_f, s.m, s.g, s.headway, s.k, s.clf_eps, s.force[0]];
-        ck.each(&names, &values, Checker::positive)?;
+        ck.each(&names, &values, Fields::positive)?;
         ck.positive("force[1]", s.force[1])?;
         let names = [
             "drag[0]",
@@ -70,7 +70,7 @@ impl AccScenario {
             s.lead_speed,
             s.desired_speed,
         ];
-        ck.each(&names, &values, Checker::non_negative)?;
+        ck.each(&names, &values, Fields::non_negative)?;
         ck.all_finite("start", &s.start)?;
         if s.start[1] < s.headway * s.start[0] {
             return Err(ck.invalid("start", format!("{:?}", s.start), "a safe start: z >= T v"));

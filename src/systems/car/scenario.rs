@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::learn::feedback::{Combine, IterationCounts, LearnSettings};
 
 use crate::learn::svm::SvmParams;
-use crate::scenario::{Checker, ScenarioError};
+use crate::scenario::{Checker, ScenarioError, checker};
 use crate::systems::car::features::CarFeatures;
 use crate::systems::car::rows::ConstantVelocity;
 use crate::systems::unicycle::RobotLimits;
@@ -292,9 +292,7 @@ impl DrivingScenario {
 
     /// Checks every number; errors name the field.
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        let ck = Checker {
-            source_name: &self.source_name,
-        };
+        let ck = checker(&self.source_name);
         ck.positive("dt", self.dt)?;
         ck.positive("t_f", self.t_f)?;
         ck.require(self.t_f >= self.dt, "t_f", self.t_f, "at least dt")?;
@@ -455,34 +453,6 @@ impl DrivingScenario {
             format!("{:?}", t.relative_speed),
             "non-negative",
         )?;
-        ck.finite("training.eps", t.eps)?;
-        ck.require(
-            t.eps > 0.0 && t.eps < 1.0,
-            "training.eps",
-            t.eps,
-            "in (0, 1)",
-        )?;
-        ck.at_least("training.max_iterations", t.max_iterations, 1)?;
-        ck.at_least("training.test_samples", t.test_samples, 1)?;
-        ck.at_least(
-            "training.generalization_samples",
-            t.generalization_samples,
-            1,
-        )?;
-        ck.require(
-            !t.schedule.is_empty(),
-            "training.schedule",
-            "[]",
-            "at least one iteration",
-        )?;
-        for (i, c) in t.schedule.iter().enumerate() {
-            ck.require(
-                c.rate_samples >= 1 && c.train >= 2 && c.accuracy >= 2,
-                &format!("training.schedule[{i}]"),
-                format!("{c:?}"),
-                "rate_samples >= 1, train >= 2, accuracy >= 2",
-            )?;
-        }
         let dim = t.features.names().len();
         ck.require(
             t.feature_scale.is_empty() || t.feature_scale.len() == dim,
@@ -494,29 +464,7 @@ impl DrivingScenario {
                 t.features.names().join(", ")
             ),
         )?;
-        for (i, &v) in t.feature_scale.iter().enumerate() {
-            ck.positive(&format!("training.feature_scale[{i}]"), v)?;
-        }
-        ck.within(
-            "training.fresh_negative_share",
-            t.fresh_negative_share,
-            [0.0, 1.0],
-            "in [0, 1]",
-        )?;
-        ck.finite("training.confidence", t.confidence)?;
-        ck.require(
-            (0.0..1.0).contains(&t.confidence),
-            "training.confidence",
-            t.confidence,
-            "in [0, 1)",
-        )?;
-        t.svm().validate().map_err(|e| {
-            ck.invalid(
-                "training.svm_c/k1/k2/negative_weight",
-                e,
-                "valid SVM parameters",
-            )
-        })
+        ck.learn_settings("training", &t.learn_settings())
     }
 
     /// The other car's motion.

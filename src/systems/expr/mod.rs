@@ -47,7 +47,7 @@ use crate::core::expr::{Binding, Expr, ExprVector, MAX_STACK, Scope};
 use crate::core::learned::MAX_FEATURES;
 use crate::core::system::ControlAffine;
 use crate::learn::problem::{BoxLearning, LearningProblem, SampleCondition};
-use crate::scenario::{Checker, ScenarioError};
+use crate::scenario::{Checker, ScenarioError, checker};
 use crate::systems::parse_toml;
 
 use model::{
@@ -87,7 +87,7 @@ impl ExprScenario {
 
     /// Checks `spec` and compiles it.
     pub fn from_spec(spec: SystemSpec, source_name: &str) -> Result<Self, ScenarioError> {
-        let ck = Checker { source_name };
+        let ck = checker(source_name);
         let (n, m) = (spec.states.len(), spec.controls.len());
         let supported = |list: &[usize]| {
             list.iter()
@@ -159,7 +159,7 @@ pub(crate) fn compile_typed<const N: usize, const M: usize>(
     spec: &SystemSpec,
     source_name: &str,
 ) -> Result<Compiled<N, M>, ScenarioError> {
-    let ck = Checker { source_name };
+    let ck = checker(source_name);
     if spec.states.len() != N || spec.controls.len() != M {
         return Err(ck.invalid(
             "states",
@@ -710,9 +710,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         }
 
         let learning = spec.learning.clone().unwrap_or_default();
-        learning
-            .validate()
-            .map_err(|e| ck.invalid("learning", e, "valid learning settings"))?;
+        ck.learn_settings("learning", &learning)?;
         let features = ExprFeatures {
             names: feature_names.clone().into(),
         };

@@ -44,6 +44,7 @@
 //! `ChaCha8Rng` of that seed alone. Episodes run in parallel (rayon) and results
 //! are collected in episode order, so they are identical for any thread count.
 
+use crate::core::check::Fields;
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -162,22 +163,26 @@ impl MapSpec {
 
     /// Checks the numbers.
     pub fn validate(&self) -> Result<(), MonteCarloError> {
-        let bad = |field: &str, message: &str| {
-            Err(MonteCarloError::Invalid {
-                field: field.into(),
-                message: message.into(),
-            })
-        };
-        if self.obstacles[0] > self.obstacles[1] {
-            return bad("obstacles", "low above high");
-        }
+        let ck = Fields::new(
+            |field: &str, value, expected: &str| MonteCarloError::Invalid {
+                field: field.to_owned(),
+                message: format!("{value}, expected {expected}"),
+            },
+        );
+        ck.require(
+            self.obstacles[0] <= self.obstacles[1],
+            "obstacles",
+            format!("{:?}", self.obstacles),
+            "[low, high] with low <= high",
+        )?;
         for (field, b) in [("obstacle_box", self.obstacle_box), ("area", self.area)] {
-            if !b.iter().all(|v| v.is_finite()) || b[0] >= b[1] || b[2] >= b[3] {
-                return bad(
-                    field,
-                    "expected finite [xmin, xmax, ymin, ymax] with min < max",
-                );
-            }
+            ck.all_finite(field, &b)?;
+            ck.require(
+                b[0] < b[1] && b[2] < b[3],
+                field,
+                format!("{b:?}"),
+                "[xmin, xmax, ymin, ymax] with min < max",
+            )?;
         }
         for (field, v) in [
             ("gap", self.gap),
@@ -185,21 +190,10 @@ impl MapSpec {
             ("destination_margin", self.destination_margin),
             ("min_travel", self.min_travel),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(field, "expected a finite number >= 0");
-            }
+            ck.non_negative(field, v)?;
         }
-        let s = self.start_speed;
-        if !(s[0].is_finite() && s[1].is_finite() && s[0] <= s[1]) {
-            return bad(
-                "start_speed",
-                "expected finite [low, high] with low <= high",
-            );
-        }
-        if self.max_tries == 0 {
-            return bad("max_tries", "expected at least 1");
-        }
-        Ok(())
+        ck.interval("start_speed", self.start_speed)?;
+        ck.at_least("max_tries", self.max_tries, 1)
     }
 }
 

@@ -8,7 +8,7 @@
 //! checks every number before anything runs, naming the field.
 
 use crate::learn::LearnSettings;
-use crate::scenario::{Checker, ScenarioError};
+use crate::scenario::{Checker, ScenarioError, checker};
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::obstacle::RobotObstacle;
@@ -196,9 +196,7 @@ impl Scenario {
     }
 
     fn checker(&self) -> Checker<'_> {
-        Checker {
-            source_name: &self.source_name,
-        }
+        checker(&self.source_name)
     }
 
     /// Checks every number and reference; errors name the field.
@@ -392,8 +390,7 @@ impl Scenario {
                 ck.finite("training.destination[1]", d[1])?;
             }
             if let Some(l) = &t.learning {
-                l.validate()
-                    .map_err(|e| self.invalid("training.learning", "(table)", &e.to_string()))?;
+                ck.learn_settings("training.learning", l)?;
                 let counts = l.schedule.iter().enumerate().flat_map(|(i, c)| {
                     [
                         (
