@@ -95,7 +95,7 @@ fn simulate_regular_is_infeasible_near_obstacle_a() {
         );
     }
     for f in ["trajectory.svg", "controls.svg"] {
-        assert!(dir.path().join("out").join(f).exists(), "{f}");
+        assert!(dir.path().join("simulation").join(f).exists(), "{f}");
     }
 }
 
@@ -353,7 +353,7 @@ fn simulate_bad_scenario(from: &str, to: &str, needles: &[&str]) -> String {
     let stderr = fails(&out, needles, &format!("{from} -> {to}"));
     assert!(stderr.contains("bad.toml"), "file not named: {stderr}");
     assert!(
-        !dir.path().join("out").exists(),
+        !dir.path().join("simulation").exists(),
         "a failed run created output"
     );
     stderr
@@ -657,8 +657,8 @@ fn bad_flags_are_rejected() {
 #[test]
 fn failed_runs_keep_existing_outputs() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::create_dir(dir.path().join("out")).unwrap();
-    let traj = write(&dir.path().join("out"), "trajectory.csv", GOOD_SENTINEL);
+    std::fs::create_dir(dir.path().join("simulation")).unwrap();
+    let traj = write(&dir.path().join("simulation"), "trajectory.csv", GOOD_SENTINEL);
     let model_out = write(dir.path(), "model.json", "{\"good\": true}");
     let bad = write(dir.path(), "bad.toml", &mutated("dt = 0.1", "dt = -1.0"));
     let bad_model = write(dir.path(), "bad.json", "{");
@@ -703,7 +703,7 @@ fn failed_runs_keep_existing_outputs() {
         );
     }
     // No temporary files left behind either.
-    let names: Vec<String> = std::fs::read_dir(dir.path().join("out"))
+    let names: Vec<String> = std::fs::read_dir(dir.path().join("simulation"))
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
