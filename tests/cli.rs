@@ -658,7 +658,11 @@ fn bad_flags_are_rejected() {
 fn failed_runs_keep_existing_outputs() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::create_dir(dir.path().join("simulation")).unwrap();
-    let traj = write(&dir.path().join("simulation"), "trajectory.csv", GOOD_SENTINEL);
+    let traj = write(
+        &dir.path().join("simulation"),
+        "trajectory.csv",
+        GOOD_SENTINEL,
+    );
     let model_out = write(dir.path(), "model.json", "{\"good\": true}");
     let bad = write(dir.path(), "bad.toml", &mutated("dt = 0.1", "dt = -1.0"));
     let bad_model = write(dir.path(), "bad.json", "{");

@@ -182,7 +182,7 @@ fn quick_reproduction_writes_every_table_and_figure() {
         "admissible",
         "coverage",
         "generalization",
-        "&quot;1k (20k)&quot;",
+        "\"1k (20k)\"",
         "in band",
         "H &gt;= 0",
         "feasible / clear / arrived",
@@ -280,14 +280,24 @@ fn quick_reproduction_writes_every_table_and_figure() {
     }
 
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(
-        md.contains("## Verdict")
-            && md.contains("## Table I")
-            && md.contains("## Table II")
-            && md.contains("## Closed loop")
-            && md.contains("## Glossary")
-            && md.contains("## Adaptive cruise control")
-    );
+    // Second-level headings, each after its anchor: `## <a id="x"></a>Title`.
+    let h2 = |title: &str| {
+        md.lines().any(|l| {
+            l.strip_prefix("## ")
+                .map(|r| r.split_once("</a>").map_or(r, |(_, t)| t))
+                .is_some_and(|t| t.starts_with(title))
+        })
+    };
+    for title in [
+        "Verdict",
+        "Table I",
+        "Table II",
+        "Closed loop",
+        "Glossary",
+        "Adaptive cruise control",
+    ] {
+        assert!(h2(title), "report.md lacks the heading {title}");
+    }
     assert!(!md.contains("```"), "no console dumps in report.md");
     for csv in [
         "table1.csv".to_owned(),
