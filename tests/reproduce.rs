@@ -50,9 +50,17 @@ fn quick_reproduction_writes_every_table_and_figure() {
     assert!(html.starts_with("<!DOCTYPE html>") && html.trim_end().ends_with("</html>"));
     assert!(!html.contains("<script"), "no scripts");
     assert!(
-        !html.contains("<link") && !html.contains("src=\"http") && !html.contains("url("),
+        !html.contains("<link")
+            && !html.contains("src=\"http")
+            // `url(#id)`: a figure's own clip path, inside the page.
+            && !html.replace("url(#", "").contains("url("),
         "self-contained"
     );
+    // Figures inlined in one page do not share clip-path ids.
+    let ids: Vec<&str> = html.split("<clipPath id=\"").skip(1).collect();
+    let unique: std::collections::HashSet<&str> =
+        ids.iter().map(|r| &r[..r.find('"').unwrap()]).collect();
+    assert_eq!(unique.len(), ids.len(), "clip-path ids are unique");
     assert!(!html.contains("<pre"), "every table is an HTML table");
     assert!(
         html.len() < 2_000_000,

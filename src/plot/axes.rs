@@ -84,6 +84,24 @@ pub(crate) struct AxisSpec<'s> {
     pub right: f64,
 }
 
+impl AxisSpec<'static> {
+    /// Axes without labels or x tick labels, y ticks chosen from the height,
+    /// with the label areas `left` and `bottom` and the margins `top` and
+    /// `right` (display px).
+    pub const fn margins(left: f64, top: f64, right: f64, bottom: f64) -> Self {
+        AxisSpec {
+            x_label: "",
+            y_label: "",
+            x_ticks: false,
+            y_ticks: 0,
+            bottom,
+            left,
+            top,
+            right,
+        }
+    }
+}
+
 impl AxisSpec<'_> {
     /// The plotting area inside the chart area `area` (its right and bottom
     /// edges a quarter pixel in, as plotters had them at 4× resolution: the
@@ -96,6 +114,24 @@ impl AxisSpec<'_> {
             b: area.b - self.bottom - 0.25,
         }
     }
+}
+
+/// Chart areas `width` wide stacked down from `top`, of the given heights;
+/// each with whether it is the last (bottom) one.
+pub(crate) fn stack(top: f64, width: f64, heights: &[f64]) -> Vec<(Rect, bool)> {
+    let mut t = top;
+    let mut out = Vec::with_capacity(heights.len());
+    for (i, h) in heights.iter().enumerate() {
+        let r = Rect {
+            l: 0.0,
+            t,
+            r: width,
+            b: t + h,
+        };
+        out.push((r, i + 1 == heights.len()));
+        t += h;
+    }
+    out
 }
 
 /// Draws the grid, tick marks, tick labels and axis labels of the chart area
@@ -313,4 +349,27 @@ pub(crate) fn equal_aspect_size(b: (f64, f64, f64, f64)) -> (f64, f64) {
         h = (w * ratio).max(h_min);
     }
     (w.round(), h.round())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_the_nice_numbers_plotters_chose() {
+        assert_eq!(
+            key_points((0.0, 10.0), 6),
+            vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
+        );
+        assert_eq!(key_points((-1.0, 1.0), 5), vec![-1.0, -0.5, 0.0, 0.5, 1.0]);
+        let k = key_points((-0.37, 2.9), 10);
+        let want = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5];
+        assert_eq!(k.len(), want.len(), "{k:?}");
+        assert!(
+            k.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
+            "{k:?}"
+        );
+        // A 639.75 px wide panel over 0..71 s asks for at most 7: steps of 20.
+        assert_eq!(key_points((0.0, 71.0), 7), vec![0.0, 20.0, 40.0, 60.0]);
+    }
 }

@@ -158,11 +158,7 @@ fn map_spec() -> AxisSpec<'static> {
         x_label: "x [m]",
         y_label: "y [m]",
         x_ticks: true,
-        y_ticks: 0,
-        bottom: 46.0,
-        left: 58.0,
-        top: 8.0,
-        right: 16.0,
+        ..AxisSpec::margins(58.0, 8.0, 16.0, 46.0)
     }
 }
 

@@ -397,18 +397,12 @@ const PALETTE: [Rgb; 10] = [
     Rgb(0x39, 0x3b, 0x79), // navy
     Rgb(0x84, 0x3c, 0x39), // dark red-brown
 ];
-/// Colours of the controllers of a [`RunMap`]: the palette without orange,
-/// the colour of sensed obstacles.
-const CONTROLLER_COLORS: [Rgb; 8] = [
-    Rgb(0x1f, 0x77, 0xb4), // blue
-    Rgb(0x2c, 0xa0, 0x2c), // green
-    Rgb(0x94, 0x67, 0xbd), // purple
-    Rgb(0x8c, 0x56, 0x4b), // brown
-    Rgb(0xe3, 0x77, 0xc2), // pink
-    Rgb(0x17, 0xbe, 0xcf), // cyan
-    Rgb(0xbc, 0xbd, 0x22), // olive
-    Rgb(0x39, 0x3b, 0x79), // navy
-];
+/// The colour of controller `k` of a [`RunMap`]: the palette without orange
+/// (the colour of sensed obstacles), olive after cyan.
+fn controller_color(k: usize) -> Rgb {
+    const OF_PALETTE: [usize; 8] = [0, 2, 3, 4, 5, 7, 6, 8];
+    PALETTE[OF_PALETTE[k % OF_PALETTE.len()]]
+}
 /// Text colour.
 const TEXT: Rgb = Rgb(0x20, 0x20, 0x20);
 

@@ -1,6 +1,6 @@
 //! Road snapshots: stacked strips of road at several instants.
 
-use super::axes::{AxisSpec, Frame, Rect, axes, fmt_num};
+use super::axes::{AxisSpec, Frame, axes, fmt_num, stack};
 use super::legend::{CIRCLE_DASH, Entry, Swatch, entry, legend_row, text_width};
 use super::svg::{Anchor, BLACK, Baseline, Fill, Font, Rgb, Stroke, Svg, WHITE};
 use super::{
@@ -21,9 +21,13 @@ const ROAD_FILL: Rgb = Rgb(0xf0, 0xf0, 0xf0);
 const LANE_GREY: Rgb = Rgb(0x70, 0x70, 0x70);
 const LANE_DASH: &[f64] = &[14.0, 10.0];
 const SVG_W: f64 = 900.0;
-const LEFT: f64 = 56.0;
-const RIGHT: f64 = 20.0;
-const TOP: f64 = 24.0;
+/// The axes of a panel (the x label and bottom set per panel).
+const PANEL: AxisSpec<'static> = AxisSpec {
+    y_label: "y [m]",
+    x_ticks: true,
+    y_ticks: 6,
+    ..AxisSpec::margins(56.0, 24.0, 20.0, 26.0)
+};
 const LEGEND_H: f64 = 24.0;
 
 /// Corners of a car rectangle in data coordinates.
@@ -147,36 +151,24 @@ pub fn road_snapshots_svg(title: &str, snaps: &[RoadSnapshot]) -> Result<String,
         .iter()
         .map(|s| s.x_range.1 - s.x_range.0)
         .fold(0.0, f64::max);
-    let plot_h = ((SVG_W - LEFT - RIGHT) * (yr.1 - yr.0) / max_dx)
+    let plot_h = ((SVG_W - PANEL.left - PANEL.right) * (yr.1 - yr.0) / max_dx)
         .clamp(100.0, 240.0)
         .round();
     let bottom = |i: usize| if i + 1 == snaps.len() { 44.0 } else { 26.0 };
-    let body: f64 = (0..snaps.len()).map(|i| TOP + plot_h + bottom(i)).sum();
-    let svg_h = TOP_TITLE + LEGEND_H + body + 4.0;
+    let heights: Vec<f64> = (0..snaps.len())
+        .map(|i| PANEL.top + plot_h + bottom(i))
+        .collect();
+    let svg_h = TOP_TITLE + LEGEND_H + heights.iter().sum::<f64>() + 4.0;
 
     let mut svg = Svg::new(SVG_W, svg_h, title);
     title_text(&mut svg, title, SVG_W);
     legend_row(&mut svg, &road_entries(snaps), SVG_W / 2.0, TOP_TITLE + 6.0);
-    let mut y0 = TOP_TITLE + LEGEND_H;
-    for (i, s) in snaps.iter().enumerate() {
-        let last = i + 1 == snaps.len();
-        let h = TOP + plot_h + bottom(i);
-        let area = Rect {
-            l: 0.0,
-            t: y0,
-            r: SVG_W,
-            b: y0 + h,
-        };
-        y0 += h;
+    let areas = stack(TOP_TITLE + LEGEND_H, SVG_W, &heights);
+    for (i, (s, (area, last))) in snaps.iter().zip(areas).enumerate() {
         let spec = AxisSpec {
             x_label: if last { "x [m]" } else { "" },
-            y_label: "y [m]",
-            x_ticks: true,
-            y_ticks: 6,
             bottom: bottom(i),
-            left: LEFT,
-            top: TOP,
-            right: RIGHT,
+            ..PANEL
         };
         // x range: the snapshot's own, enlarged if y would be compressed.
         let rc = spec.plot_rect(area);

@@ -6,8 +6,8 @@ use super::legend::{
 use super::map::{Glyph, Mark, START_DOT, Scene, disk_entries};
 use super::svg::{BLACK, Stroke};
 use super::{
-    CONTROLLER_COLORS, Dash, MAX_LEGEND_LABELS, MapFigure, MapRun, PALETTE, PlotError, Pt, RunEnd,
-    RunMap, TEXT, check_disks, check_num, check_pt, check_pts,
+    Dash, MAX_LEGEND_LABELS, MapFigure, MapRun, PALETTE, PlotError, Pt, RunEnd, RunMap, TEXT,
+    check_disks, check_num, check_pt, check_pts, controller_color,
 };
 
 /// Checks every number of a [`MapFigure`] (bounds: when rendering).
@@ -156,7 +156,7 @@ impl Styling {
     }
     fn stroke(self, r: &MapRun) -> Stroke {
         let color = if self.by_controller {
-            CONTROLLER_COLORS[r.controller % CONTROLLER_COLORS.len()]
+            controller_color(r.controller)
         } else {
             PALETTE[r.case % PALETTE.len()]
         };
@@ -265,7 +265,7 @@ fn run_entries(fig: &RunMap, sty: Styling, starts: bool, dests: bool) -> Vec<Ent
     let mut entries = Vec::new();
     if sty.by_controller {
         for (k, c) in fig.controllers.iter().enumerate() {
-            let color = CONTROLLER_COLORS[k % CONTROLLER_COLORS.len()];
+            let color = controller_color(k);
             entries.push(entry(Swatch::Line(color, 2.2), c.clone()));
         }
     } else {

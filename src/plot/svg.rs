@@ -186,6 +186,9 @@ pub(crate) fn path_data<'p>(pieces: impl IntoIterator<Item = &'p [Pt]>, close: b
     d
 }
 
+/// Placeholder of the document's clip-id prefix until [`Svg::finish`].
+const CLIP_ID: &str = "\u{1}clip";
+
 /// An SVG document being written.
 pub(crate) struct Svg {
     buf: String,
@@ -209,10 +212,19 @@ impl Svg {
         Svg { buf, clips: 0 }
     }
 
-    /// The finished document.
+    /// The finished document. Clip ids are made unique to its content (a
+    /// hash), so that figures inlined in one HTML page, or nested in one
+    /// SVG, do not clip by each other's paths.
     pub fn finish(mut self) -> String {
         self.buf.push_str("</svg>\n");
-        self.buf
+        if self.clips == 0 {
+            return self.buf;
+        }
+        // FNV-1a over the document with the placeholder ids.
+        let hash = self.buf.bytes().fold(0xcbf2_9ce4_8422_2325_u64, |h, b| {
+            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+        });
+        self.buf.replace(CLIP_ID, &format!("c{:08x}-", hash as u32))
     }
 
     /// One empty element `<name a="v" .../>`; values are escaped.
@@ -231,13 +243,13 @@ impl Svg {
         let id = self.clips;
         let _ = writeln!(
             self.buf,
-            "<clipPath id=\"c{id}\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath>",
+            "<clipPath id=\"{CLIP_ID}{id}\"><rect x=\"{}\" y=\"{}\" width=\"{}\" height=\"{}\"/></clipPath>",
             num(l),
             num(t),
             num(r - l),
             num(b - t)
         );
-        let _ = writeln!(self.buf, "<g clip-path=\"url(#c{id})\">");
+        let _ = writeln!(self.buf, "<g clip-path=\"url(#{CLIP_ID}{id})\">");
     }
 
     /// Ends the group of [`Svg::clip_begin`].
@@ -395,5 +407,27 @@ fn stroke_attrs(a: &mut Vec<(&str, String)>, st: Option<Stroke>) {
     if !st.dash.is_empty() {
         let d: Vec<String> = st.dash.iter().map(|v| num(*v)).collect();
         a.push(("stroke-dasharray", d.join(" ")));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_and_path_data() {
+        assert_eq!(num(1.0), "1");
+        assert_eq!(num(-0.001), "0");
+        assert_eq!(num(2.345), "2.35");
+        assert_eq!(num(-1.5), "-1.5");
+        assert_eq!(num(0.07), "0.07");
+        let d = path_data([&[(1.0, 2.0), (3.5, 2.0), (3.5, 1.0)][..]], false);
+        assert_eq!(d, "m1 2 2.5 0 0-1");
+        let d = path_data(
+            [&[(0.0, 0.0), (1.0, 0.0)][..], &[(2.0, 2.0), (2.0, 3.0)][..]],
+            true,
+        );
+        assert_eq!(d, "m0 0 1 0zm2 2 0 1z");
+        assert_eq!(escape("a<'&\">"), "a&lt;&apos;&amp;&quot;&gt;");
     }
 }

@@ -1,8 +1,7 @@
 //! Tests of the figure kit: content, input checks and SVG structure.
 
-use super::axes::{fmt_num, key_points};
+use super::axes::fmt_num;
 use super::scatter::{SCATTER_MAX_POINTS, ordinal};
-use super::svg::{num, path_data};
 use super::*;
 
 fn well_formed(svg: &str) {
@@ -497,25 +496,40 @@ fn dashed_series_carry_a_dasharray_and_content_is_clipped() {
             .filter(|l| l.contains("stroke=\"#ff7f0e\"") && l.contains("stroke-dasharray"))
             .count()
     };
-    assert_eq!(dashed_b(group("c1")), 1, "series b dashed in panel 1");
-    assert_eq!(dashed_b(group("c2")), 0, "and solid in panel 2");
+    let ids = clip_ids(&svg);
+    assert_eq!(dashed_b(group(&ids[0])), 1, "series b dashed in panel 1");
+    assert_eq!(dashed_b(group(&ids[1])), 0, "and solid in panel 2");
     // One clipPath per panel, each referenced by one group.
-    assert_eq!(svg.matches("<clipPath id=").count(), 2);
-    for id in ["c1", "c2"] {
-        assert!(svg.contains(&format!("<clipPath id=\"{id}\">")));
-        assert!(svg.contains(&format!("clip-path=\"url(#{id})\"")));
+    let ids = clip_ids(&svg);
+    assert_eq!(ids.len(), 2);
+    for id in &ids {
+        assert_eq!(svg.matches(&format!("clip-path=\"url(#{id})\"")).count(), 1);
     }
     // Series lines are inside a clipped group.
-    let g = svg.find("clip-path=\"url(#c1)\"").unwrap();
-    let end = g + svg[g..].find("</g>").unwrap();
-    assert!(svg[g..end].contains("stroke=\"#1f77b4\""));
+    assert!(group(&ids[0]).contains("stroke=\"#1f77b4\""));
+    // Another figure has other ids: inlined in one page, neither clips the other.
+    let other = time_svg(&TimeFigure {
+        title: "other".into(),
+        ..time_fig()
+    })
+    .unwrap();
+    assert!(clip_ids(&other).iter().all(|id| !ids.contains(id)));
+}
+
+/// The ids of the clip paths of `svg`, in order.
+fn clip_ids(svg: &str) -> Vec<String> {
+    svg.split("<clipPath id=\"")
+        .skip(1)
+        .map(|r| r[..r.find('"').unwrap()].to_owned())
+        .collect()
 }
 
 #[test]
 fn maps_clip_their_content_and_dash_safe_circles() {
     let svg = map_svg(&map_fig()).unwrap();
-    assert_eq!(svg.matches("<clipPath").count(), 1);
-    assert!(svg.contains("<g clip-path=\"url(#c1)\">"));
+    let ids = clip_ids(&svg);
+    assert_eq!(ids.len(), 1);
+    assert!(svg.contains(&format!("<g clip-path=\"url(#{})\">", ids[0])));
     assert!(
         svg.contains("stroke-dasharray=\"6 4\""),
         "dashed safe circles"
@@ -525,13 +539,23 @@ fn maps_clip_their_content_and_dash_safe_circles() {
 
 #[test]
 fn nan_gives_non_finite_with_the_index() {
-    let mut fig = time_fig();
-    fig.panels[0].series[1].t[42] = f64::NAN;
+    let fig = RunMap {
+        controllers: vec!["c".into()],
+        runs: vec![
+            MapRun::default(),
+            MapRun {
+                points: vec![(0.0, 0.0), (1.0, 1.0), (f64::INFINITY, 2.0)],
+                ..Default::default()
+            },
+        ],
+        ..Default::default()
+    };
+    let err = run_map_svg(&fig).unwrap_err();
     assert_eq!(
-        time_svg(&fig).unwrap_err(),
+        err,
         PlotError::NonFinite {
-            item: "series \"b\" t".into(),
-            index: 42
+            item: "run 1 points".into(),
+            index: 2
         }
     );
     let fig = ScatterFigure {
@@ -548,19 +572,7 @@ fn nan_gives_non_finite_with_the_index() {
 }
 
 #[test]
-fn writer_numbers_paths_and_escapes() {
-    assert_eq!(num(1.0), "1");
-    assert_eq!(num(-0.001), "0");
-    assert_eq!(num(2.345), "2.35");
-    assert_eq!(num(-1.5), "-1.5");
-    assert_eq!(num(0.07), "0.07");
-    let d = path_data([&[(1.0, 2.0), (3.5, 2.0), (3.5, 1.0)][..]], false);
-    assert_eq!(d, "m1 2 2.5 0 0-1");
-    let d = path_data(
-        [&[(0.0, 0.0), (1.0, 0.0)][..], &[(2.0, 2.0), (2.0, 3.0)][..]],
-        true,
-    );
-    assert_eq!(d, "m0 0 1 0zm2 2 0 1z");
+fn titles_are_escaped() {
     let svg = map_svg(&MapFigure {
         title: "a < b & \"c\"".into(),
         ..Default::default()
@@ -568,22 +580,4 @@ fn writer_numbers_paths_and_escapes() {
     .unwrap();
     well_formed(&svg);
     assert!(svg.contains("<title>a &lt; b &amp; &quot;c&quot;</title>"));
-}
-
-#[test]
-fn ticks_are_the_nice_numbers_plotters_chose() {
-    assert_eq!(
-        key_points((0.0, 10.0), 6),
-        vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]
-    );
-    assert_eq!(key_points((-1.0, 1.0), 5), vec![-1.0, -0.5, 0.0, 0.5, 1.0]);
-    let k = key_points((-0.37, 2.9), 10);
-    let want = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5];
-    assert_eq!(k.len(), want.len(), "{k:?}");
-    assert!(
-        k.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-9),
-        "{k:?}"
-    );
-    // A 639.75 px wide panel over 0..71 s asks for at most 7: steps of 20.
-    assert_eq!(key_points((0.0, 71.0), 7), vec![0.0, 20.0, 40.0, 60.0]);
 }

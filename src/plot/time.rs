@@ -1,6 +1,6 @@
 //! Stacked time-series panels sharing one time axis.
 
-use super::axes::{AxisSpec, Frame, Rect, axes};
+use super::axes::{AxisSpec, Frame, axes, stack};
 use super::legend::{
     BOUND_DASH, Entry, MARKER_GREY, Swatch, color_of, draw_end, entry, label_entries, legend_box,
     legend_column, legend_height, unique_labels,
@@ -15,9 +15,8 @@ use super::{
 const FADED: Rgb = Rgb(0xb8, 0xb8, 0xb8);
 const PLOT_W: f64 = 640.0;
 const PLOT_H: f64 = 170.0;
-const LEFT: f64 = 64.0;
-const RIGHT: f64 = 16.0;
-const GAP_TOP: f64 = 10.0;
+/// The axes of a panel (labels, ticks and bottom set per panel).
+const PANEL: AxisSpec<'static> = AxisSpec::margins(64.0, 10.0, 16.0, 8.0);
 
 fn check_series(s: &Series) -> Result<(), PlotError> {
     if s.t.len() != s.y.len() {
@@ -151,37 +150,26 @@ pub fn time_svg(fig: &TimeFigure) -> Result<String, PlotError> {
         1.6
     };
     let entries = time_entries(fig, panels, &labels, line_w);
-    let chart_w = LEFT + RIGHT + PLOT_W;
+    let chart_w = PANEL.left + PANEL.right + PLOT_W;
     let svg_w = (chart_w + legend_column(&entries) + 10.0).round();
     let bottom = |i: usize| if i + 1 == panels.len() { 46.0 } else { 8.0 };
-    let body_h: f64 = (0..panels.len())
-        .map(|i| GAP_TOP + PLOT_H + bottom(i))
-        .sum();
+    let heights: Vec<f64> = (0..panels.len())
+        .map(|i| PANEL.top + PLOT_H + bottom(i))
+        .collect();
+    let body_h: f64 = heights.iter().sum();
     let svg_h = TOP_TITLE + body_h.max((legend_height(&entries) as u32 + 20) as f64);
 
     let mut svg = Svg::new(svg_w, svg_h, &fig.title);
     title_text(&mut svg, &fig.title, svg_w);
-    let mut y0 = TOP_TITLE;
     let mut first_top = 0.0;
-    for (i, panel) in panels.iter().enumerate() {
-        let last = i + 1 == panels.len();
-        let h = GAP_TOP + PLOT_H + bottom(i);
-        let area = Rect {
-            l: 0.0,
-            t: y0,
-            r: chart_w,
-            b: y0 + h,
-        };
-        y0 += h;
+    let areas = stack(TOP_TITLE, chart_w, &heights);
+    for (i, (panel, (area, last))) in panels.iter().zip(areas).enumerate() {
         let spec = AxisSpec {
             x_label: if last { &fig.x_label } else { "" },
             y_label: &panel.y_label,
             x_ticks: last,
-            y_ticks: 0,
             bottom: bottom(i),
-            left: LEFT,
-            top: GAP_TOP,
-            right: RIGHT,
+            ..PANEL
         };
         let yr = panel.y_range.unwrap_or_else(|| fitted_y_range(panel));
         let f = axes(&mut svg, area, &spec, t_rng, yr);
