@@ -252,8 +252,22 @@ fn tick_step(r: (f64, f64), max: usize) -> (f64, f64) {
 }
 
 /// Nice tick values within `r`, at most `max` of them (the values plotters
-/// chose for its labels, so the figures keep their ticks).
+/// chose for its labels), except that where that leaves fewer than three, up
+/// to two more are allowed: two ticks hardly show a scale (15 and 20 on an
+/// axis from 13.5 to 24.5 become 14, 16, ..., 24).
 pub(crate) fn key_points(r: (f64, f64), max: usize) -> Vec<f64> {
+    let ticks = nice_points(r, max);
+    if ticks.len() < 3 && max >= 3 {
+        let finer = nice_points(r, max + 2);
+        if finer.len() >= 3 {
+            return finer;
+        }
+    }
+    ticks
+}
+
+/// At most `max` nice tick values within `r`.
+fn nice_points(r: (f64, f64), max: usize) -> Vec<f64> {
     if max == 0 {
         return vec![];
     }
@@ -371,5 +385,11 @@ mod tests {
         );
         // A 639.75 px wide panel over 0..71 s asks for at most 7: steps of 20.
         assert_eq!(key_points((0.0, 71.0), 7), vec![0.0, 20.0, 40.0, 60.0]);
+        // Two ticks would be all at most 4 allow here: a finer step instead.
+        assert_eq!(nice_points((13.5, 24.5), 4), vec![15.0, 20.0]);
+        assert_eq!(
+            key_points((13.5, 24.5), 4),
+            vec![14.0, 16.0, 18.0, 20.0, 22.0, 24.0]
+        );
     }
 }

@@ -200,7 +200,7 @@ fn chatter_words(runs: &[(String, RobotRun)], u1_max: f64) -> String {
             let (from, to) = (switches[0].0, switches[switches.len() - 1].0);
             let v_max = switches.iter().map(|s| s.1).fold(0.0, f64::max);
             parts.push(format!(
-                "run {name}'s u1 jumps between -{u1_max} and +{u1_max} {} times from t = {from:.1} s to {to:.1} s, at speeds of at most {v_max:.2} m/s: at a near standstill in front of the obstacle the QP's optimum moves from one corner of the control box to the other each step",
+                "run {name}'s u1 jumps between -{u1_max} and +{u1_max} {} times from t = {from:.1} s to {to:.1} s, at speeds of at most {v_max:.2} m/s: at a near standstill in front of the obstacle the QP's optimum jumps from one bound of u1 to the other from step to step",
                 switches.len()
             ));
         }

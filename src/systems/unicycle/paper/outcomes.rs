@@ -156,7 +156,15 @@ pub(super) fn shortfall_words(rows: &[RunRow], scenario: &str, controller: &str)
         .into_iter()
         .flatten()
         .collect();
-        parts.push(format!("{case} ({seeds} {runs}: {})", ends.join(", ")));
+        let what_case = if scenario == "robot-regular" {
+            "destination"
+        } else {
+            "case"
+        };
+        parts.push(format!(
+            "{what_case} {case} ({seeds} {runs}: {})",
+            ends.join(", ")
+        ));
     }
     let mut s = format!("the runs that fell short: {}", parts.join("; "));
     if failed.iter().any(|o| o.stalled_at.is_some()) {
