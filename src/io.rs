@@ -5,7 +5,7 @@
 //! panic), and the small CSV formats of the CLI.
 //!
 //! A process whose reader closed its standard output ends quietly with
-//! [`BROKEN_PIPE_EXIT`] once its files are written: [`print`] returns
+//! [`BROKEN_PIPE_EXIT`] once its files are written: [`print()`] returns
 //! [`IoError::BrokenPipe`], and [`IoError::is_broken_pipe`] tells it apart.
 
 use std::io::Write;

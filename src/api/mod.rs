@@ -11,7 +11,6 @@
 //! for byte as it was trained. Bad input (a sample of the wrong length, NaN, a
 //! model of another system) is an [`AppError`] naming what is wrong.
 //!
-//!
 //! The interface a system implements is [`crate::scenario`], re-exported
 //! here; this module adds the entry points that look systems up in the
 //! registry.

@@ -90,7 +90,7 @@ pub struct LearnSettings {
     /// batch only collects the states whose first QP is infeasible (exact
     /// `-1` labels at any horizon) and runs no trajectory for the others,
     /// whose positives the split would never use.
-    /// A top-up also stops at a batch not worth drawing ([`TOP_UP_MIN_YIELD`]).
+    /// A top-up also stops at a batch not worth drawing ([`crate::learn::feedback::TOP_UP_MIN_YIELD`]).
     pub top_up_batches: usize,
     /// States drawn near the current boundary, `0 <= H(z) < boundary_width`,
     /// as a share of each iteration's rate samples (default: 0, off). They feed
@@ -301,7 +301,7 @@ pub enum LearnError {
     /// A fitted surface is unusable.
     #[error("hypersurface: {0}")]
     Surface(#[from] SurfaceError),
-    /// A [`Labeller`] failed, or returned other than one label per state.
+    /// A [`crate::learn::labeller::Labeller`] failed, or returned other than one label per state.
     #[error("labelling elsewhere: {0}")]
     Labeller(String),
     /// The loop was entered only to label states

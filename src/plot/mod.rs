@@ -1,7 +1,7 @@
 //! Publication-style SVG figures for CBF controller experiments.
 //!
 //! Every public function renders one figure into an SVG document held in a
-//! `String`, written directly by a small writer ([`svg`]), so callers can
+//! `String`, written directly by a small writer (`svg`), so callers can
 //! write the file atomically or inline the SVG in an HTML report. Text
 //! (titles, axis labels, tick labels, legends) is emitted as plain SVG
 //! `<text>` elements under `font-family="sans-serif"`, placed with

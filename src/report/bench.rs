@@ -55,7 +55,7 @@ pub struct BenchReport {
     pub train_overtaking_s: f64,
     /// An expression-defined system against the hand-written one.
     pub expressions: ExprBench,
-    /// The systems' own measurements ([`crate::systems::SystemEntry::bench`]).
+    /// The systems' own measurements ([`crate::scenario::SystemEntry::bench`]).
     pub systems: Vec<Measurement>,
     /// Peak resident memory in MB (VmHWM).
     pub peak_memory_mb: Option<f64>,

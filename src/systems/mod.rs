@@ -11,8 +11,11 @@
 //!   against the public API as the worked example of bringing one's own
 //!   system, scenario `acc`.
 //!
-//! Scenario files are TOML; this module finds them (built-in name or path),
-//! tells which system a file is for, and reports errors that name the field.
+//! Each implements [`crate::scenario::SystemScenario`] and has a row
+//! ([`crate::scenario::SystemEntry`]) in the registry [`SYSTEMS`], which lives
+//! here because it names them. Scenario files are TOML; this module finds
+//! them (built-in name or path), tells which system a file is for and parses
+//! it ([`load`], [`from_toml`]), with errors that name the field.
 
 use serde::Serialize;
 use serde::de::DeserializeOwned;

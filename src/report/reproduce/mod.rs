@@ -3,7 +3,7 @@
 //! network), a Markdown twin, and the tables as CSV and JSON.
 //!
 //! The experiments live with their systems, each reached through the
-//! `paper` field of its registry row ([`crate::systems::SystemEntry`]):
+//! `paper` field of its registry row ([`crate::scenario::SystemEntry`]):
 //! `systems/unicycle/paper/` runs Tables I and II (iteration rows, in-band
 //! test, generalization; `docs/method.md`, section 10) with the paper's and
 //! the default features, Fig. 4 (the plain and relaxed runs), Fig. 5 (the
