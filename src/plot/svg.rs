@@ -156,27 +156,71 @@ fn push_coord(d: &mut String, h: i64) {
     d.push_str(&hundredths(h));
 }
 
+/// How far (in hundredths of a pixel) a dropped point may lie from the
+/// segment drawn in its place: a tenth of a pixel, below what a screen shows.
+const THIN_TOLERANCE: f64 = 10.0;
+
+/// The most points one drawn segment may stand for (bounds the work per point).
+const THIN_WINDOW: usize = 64;
+
+/// Distance of `p` from the segment `a`–`b` (grid units).
+fn segment_distance(p: (i64, i64), a: (i64, i64), b: (i64, i64)) -> f64 {
+    let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+    let (px, py) = ((p.0 - a.0) as f64, (p.1 - a.1) as f64);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        ((px * dx + py * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (px - t * dx).hypot(py - t * dy)
+}
+
+/// The grid points of `piece` without repeats and without the points that lie
+/// within [`THIN_TOLERANCE`] of the segment drawn in their place: each kept
+/// point is the last one for which every point since the previous kept one
+/// stays that close, so the drawn line never strays further from the data.
+fn thinned(piece: &[Pt]) -> Vec<(i64, i64)> {
+    let mut pts: Vec<(i64, i64)> = piece.iter().map(|&p| grid(p)).collect();
+    pts.dedup();
+    if pts.len() <= 2 {
+        return pts;
+    }
+    let mut out = vec![pts[0]];
+    let mut anchor = 0;
+    for k in 2..pts.len() {
+        let fits = k - anchor <= THIN_WINDOW
+            && pts[anchor + 1..k]
+                .iter()
+                .all(|&p| segment_distance(p, pts[anchor], pts[k]) <= THIN_TOLERANCE);
+        if !fits {
+            anchor = k - 1;
+            out.push(pts[anchor]);
+        }
+    }
+    out.push(pts[pts.len() - 1]);
+    out
+}
+
 /// Path data of polylines: `m dx dy dx dy ...` per piece, relative to the
-/// previous point (repeated points dropped); `close` ends each with `z`.
+/// previous point (repeated points and points within a tenth of a pixel of
+/// the drawn line dropped, [`thinned`]); `close` ends each with `z`.
 pub(crate) fn path_data<'p>(pieces: impl IntoIterator<Item = &'p [Pt]>, close: bool) -> String {
     let mut d = String::new();
     let mut cur = (0, 0);
     for piece in pieces {
-        let Some(&first) = piece.first() else {
+        let pts = thinned(piece);
+        let Some(&start) = pts.first() else {
             continue;
         };
-        let start = grid(first);
         d.push('m');
         push_coord(&mut d, start.0 - cur.0);
         push_coord(&mut d, start.1 - cur.1);
         cur = start;
-        for &p in &piece[1..] {
-            let q = grid(p);
-            if q != cur {
-                push_coord(&mut d, q.0 - cur.0);
-                push_coord(&mut d, q.1 - cur.1);
-                cur = q;
-            }
+        for &q in &pts[1..] {
+            push_coord(&mut d, q.0 - cur.0);
+            push_coord(&mut d, q.1 - cur.1);
+            cur = q;
         }
         if close {
             d.push('z');
@@ -429,5 +473,39 @@ mod tests {
         );
         assert_eq!(d, "m0 0 1 0zm2 2 0 1z");
         assert_eq!(escape("a<'&\">"), "a&lt;&apos;&amp;&quot;&gt;");
+        // Points on the line (within a tenth of a pixel) go; a corner stays.
+        let d = path_data(
+            [&[(0.0, 0.0), (1.0, 0.05), (2.0, 0.0), (2.0, 1.0), (2.0, 2.0)][..]],
+            false,
+        );
+        assert_eq!(d, "m0 0 2 0 0 2");
+        let d = path_data([&[(0.0, 0.0), (1.0, 0.2), (2.0, 0.0)][..]], false);
+        assert_eq!(d, "m0 0 1 0.2 1-0.2");
+    }
+
+    /// No dropped point lies further than the tolerance from the drawn line.
+    #[test]
+    fn thinning_keeps_every_point_within_a_tenth_of_a_pixel() {
+        let piece: Vec<Pt> = (0..2000)
+            .map(|i| {
+                let t = f64::from(i) * 0.01;
+                (t * 30.0, 40.0 * (t * 0.7).sin() + 3.0 * (t * 5.0).cos())
+            })
+            .collect();
+        let kept = thinned(&piece);
+        assert!(
+            kept.len() < piece.len() / 2,
+            "{} of {}",
+            kept.len(),
+            piece.len()
+        );
+        for p in &piece {
+            let g = grid(*p);
+            let nearest = kept
+                .windows(2)
+                .map(|w| segment_distance(g, w[0], w[1]))
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest <= THIN_TOLERANCE + 1e-9, "{p:?}: {nearest}");
+        }
     }
 }
