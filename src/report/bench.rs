@@ -145,12 +145,80 @@ pub fn run(
     let irregular = crate::api::load("robot-irregular")?;
 
     progress("QP solve: ours vs Clarabel");
+    let qp = qp_bench(quick, &*regular, &*irregular)?;
+    progress("labelling throughput");
+    let threads = rayon::current_num_threads();
+    let (labels_per_s_h1, labels_per_s_h60) = label_rates(quick, &*regular, &*irregular, threads)?;
+    progress("SVM fit");
+    let svm_fit_s = svm_fit_times(quick, &*regular)?;
+    let train_time = |scenario: &dyn SystemScenario| -> Result<f64, AppError> {
+        progress(&format!("train {}", scenario.name()));
+        let t0 = Instant::now();
+        scenario.train(None, 1, None, &|_, _, _| {})?;
+        Ok(t0.elapsed().as_secs_f64())
+    };
+    let train_regular_s = train_time(&*regular)?;
+    let train_irregular_s = if skip_irregular {
+        None
+    } else {
+        Some(train_time(&*irregular)?)
+    };
+    let train_overtaking_s = train_time(&*crate::api::load("overtaking")?)?;
+    progress("expression-defined systems");
+    let expressions = expressions(quick)?;
+    let mut systems = Vec::new();
+    for entry in SYSTEMS {
+        if let Some(own) = entry.bench {
+            systems.extend(own(quick)?);
+        }
+    }
+    Ok(BenchReport {
+        qp_count: qp.count,
+        qp_solve_ns_median: qp.built_and_solved.median_ns,
+        qp_solve: qp.built_and_solved,
+        qp_solve_only: qp.solve_only,
+        clarabel: qp.clarabel,
+        clarabel_ratio: qp.clarabel.median_ns / qp.built_and_solved.median_ns,
+        qp_paths: qp.paths,
+        verdict_mismatches: qp.mismatches,
+        max_optimum_difference: qp.max_diff,
+        labels_per_s_h1,
+        labels_per_s_h60,
+        threads,
+        svm_fit_s,
+        train_regular_s,
+        train_irregular_s,
+        train_overtaking_s,
+        expressions,
+        systems,
+        peak_memory_mb: peak_memory_mb(),
+    })
+}
+
+/// The QP part of the bench: first QPs of both robot scenarios, their solve
+/// paths, ours timed (rows built and solved; the solver alone) and Clarabel
+/// timed and compared on the same QPs.
+struct QpBench {
+    count: usize,
+    paths: [usize; 4],
+    built_and_solved: Timing,
+    solve_only: Timing,
+    clarabel: Timing,
+    mismatches: usize,
+    max_diff: f64,
+}
+
+fn qp_bench(
+    quick: bool,
+    regular: &dyn SystemScenario,
+    irregular: &dyn SystemScenario,
+) -> Result<QpBench, AppError> {
     let n_qp = if quick { 500 } else { 2000 };
     let states = [
         regular.sample(n_qp / 2, Region::Band, 99)?,
         irregular.sample(n_qp / 2, Region::Band, 99)?,
     ];
-    let robots = [&*regular, &*irregular];
+    let robots = [regular, irregular];
     let mut captured: Vec<FirstQp> = Vec::with_capacity(n_qp);
     for (robot, values) in robots.iter().zip(&states) {
         robot.first_qps(values, Some(&mut captured))?;
@@ -214,11 +282,25 @@ pub fn run(
         }
         clarabel_times.push(t0.elapsed().as_nanos() as f64 / captured.len().max(1) as f64);
     }
-    let qp_solve = Timing::of(built_and_solved);
-    let clarabel = Timing::of(clarabel_times);
+    Ok(QpBench {
+        count: captured.len(),
+        paths: qp_paths,
+        built_and_solved: Timing::of(built_and_solved),
+        solve_only: Timing::of(solve_only),
+        clarabel: Timing::of(clarabel_times),
+        mismatches,
+        max_diff,
+    })
+}
 
-    progress("labelling throughput");
-    let threads = rayon::current_num_threads();
+/// Labels per second at horizons 1 (robot-regular) and 60 (robot-irregular),
+/// on one thread and on `threads`.
+fn label_rates(
+    quick: bool,
+    regular: &dyn SystemScenario,
+    irregular: &dyn SystemScenario,
+    threads: usize,
+) -> Result<([f64; 2], [f64; 2]), AppError> {
     let n1 = if quick { 20_000 } else { 200_000 };
     // About 0.2 s per run on one thread, so that scheduling noise and the
     // fixed cost of a parallel call stay small against the work.
@@ -226,15 +308,19 @@ pub fn run(
     let h1 = regular.sample(n1, Region::Band, 5)?;
     let h60 = irregular.sample(n60, Region::Band, 5)?;
     let labels_per_s_h1 = [
-        label_rate(&*regular, &h1, None, 1)?,
-        label_rate(&*regular, &h1, None, threads)?,
+        label_rate(regular, &h1, None, 1)?,
+        label_rate(regular, &h1, None, threads)?,
     ];
     let labels_per_s_h60 = [
-        label_rate(&*irregular, &h60, Some(60), 1)?,
-        label_rate(&*irregular, &h60, Some(60), threads)?,
+        label_rate(irregular, &h60, Some(60), 1)?,
+        label_rate(irregular, &h60, Some(60), threads)?,
     ];
+    Ok((labels_per_s_h1, labels_per_s_h60))
+}
 
-    progress("SVM fit");
+/// Seconds of one SVM fit on class-balanced labelled band states of
+/// `regular`, per training-set size.
+fn svm_fit_times(quick: bool, regular: &dyn SystemScenario) -> Result<Vec<(usize, f64)>, AppError> {
     let sizes: &[usize] = if quick {
         &[2_000, 20_000]
     } else {
@@ -275,49 +361,7 @@ pub fn run(
         );
         svm_fit_s.push((2 * half, t0.elapsed().as_secs_f64()));
     }
-
-    let train_time = |scenario: &dyn SystemScenario| -> Result<f64, AppError> {
-        progress(&format!("train {}", scenario.name()));
-        let t0 = Instant::now();
-        scenario.train(None, 1, None, &|_, _, _| {})?;
-        Ok(t0.elapsed().as_secs_f64())
-    };
-    let train_regular_s = train_time(&*regular)?;
-    let train_irregular_s = if skip_irregular {
-        None
-    } else {
-        Some(train_time(&*irregular)?)
-    };
-    let train_overtaking_s = train_time(&*crate::api::load("overtaking")?)?;
-    progress("expression-defined systems");
-    let expressions = expressions(quick)?;
-    let mut systems = Vec::new();
-    for entry in SYSTEMS {
-        if let Some(own) = entry.bench {
-            systems.extend(own(quick)?);
-        }
-    }
-    Ok(BenchReport {
-        qp_count: captured.len(),
-        qp_solve_ns_median: qp_solve.median_ns,
-        qp_solve,
-        qp_solve_only: Timing::of(solve_only),
-        clarabel,
-        clarabel_ratio: clarabel.median_ns / qp_solve.median_ns,
-        qp_paths,
-        verdict_mismatches: mismatches,
-        max_optimum_difference: max_diff,
-        labels_per_s_h1,
-        labels_per_s_h60,
-        threads,
-        svm_fit_s,
-        train_regular_s,
-        train_irregular_s,
-        train_overtaking_s,
-        expressions,
-        systems,
-        peak_memory_mb: peak_memory_mb(),
-    })
+    Ok(svm_fit_s)
 }
 
 impl BenchReport {
