@@ -261,12 +261,27 @@ fn qp_bench(
         }
         solve_only.push(t0.elapsed().as_nanos() as f64 / captured.len().max(1) as f64);
     }
-    let clarabel_batches = if quick { 3 } else { 5 };
+    let (clarabel, mismatches, max_diff) = clarabel_bench(&captured, if quick { 3 } else { 5 });
+    Ok(QpBench {
+        count: captured.len(),
+        paths: qp_paths,
+        built_and_solved: Timing::of(built_and_solved),
+        solve_only: Timing::of(solve_only),
+        clarabel,
+        mismatches,
+        max_diff,
+    })
+}
+
+/// Clarabel on the captured QPs, `batches` times: its time per QP, and, on
+/// the first batch, the verdicts that differ from ours and the largest
+/// difference of the optima.
+fn clarabel_bench(captured: &[FirstQp], batches: usize) -> (Timing, usize, f64) {
     let mut clarabel_times = Vec::new();
     let (mut mismatches, mut max_diff) = (0usize, 0.0f64);
-    for batch in 0..clarabel_batches {
+    for batch in 0..batches {
         let t0 = Instant::now();
-        for q in &captured {
+        for q in captured {
             let x = std::hint::black_box(clarabel_solve(&q.problem));
             if batch == 0 {
                 match (&q.u, x) {
@@ -282,15 +297,7 @@ fn qp_bench(
         }
         clarabel_times.push(t0.elapsed().as_nanos() as f64 / captured.len().max(1) as f64);
     }
-    Ok(QpBench {
-        count: captured.len(),
-        paths: qp_paths,
-        built_and_solved: Timing::of(built_and_solved),
-        solve_only: Timing::of(solve_only),
-        clarabel: Timing::of(clarabel_times),
-        mismatches,
-        max_diff,
-    })
+    (Timing::of(clarabel_times), mismatches, max_diff)
 }
 
 /// Labels per second at horizons 1 (robot-regular) and 60 (robot-irregular),
