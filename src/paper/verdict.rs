@@ -11,6 +11,15 @@ use super::section::{Block, Claim, Verdict, para};
 /// The normal quantile of the two-sided 95 % intervals of the verdicts.
 const Z_95: f64 = 1.959_964;
 
+/// Our 95 % Wilson interval of `m` and the paper's of `rate` on `paper_n` states.
+fn intervals(m: &Measured, rate: f64, paper_n: usize) -> ((f64, f64), (f64, f64)) {
+    let paper_count = (rate * paper_n as f64).round() as usize;
+    (
+        wilson_interval(m.count, m.of, Z_95),
+        wilson_interval(paper_count, paper_n, Z_95),
+    )
+}
+
 /// Our `k` of `n` against the paper's `rate` of `paper_n` states, lower
 /// better: better when our interval lies below the paper's, short when above,
 /// reproduced when they overlap (nothing measured: short).
@@ -18,8 +27,7 @@ pub fn compare_rate(rate: f64, paper_n: usize, m: &Measured) -> Verdict {
     if m.of == 0 {
         return Verdict::Short;
     }
-    let (plo, phi) = wilson_interval((rate * paper_n as f64).round() as usize, paper_n, Z_95);
-    let (lo, hi) = wilson_interval(m.count, m.of, Z_95);
+    let ((lo, hi), (plo, phi)) = intervals(m, rate, paper_n);
     if hi < plo {
         Verdict::Better
     } else if lo > phi {
@@ -89,8 +97,7 @@ pub fn measured(m: &Measured) -> String {
 /// states, in words: "our 95 % interval [0.0012, 0.0041] lies above the
 /// paper's 0.0004 (its interval up to 0.0007)".
 pub fn interval_words(m: &Measured, figure: f64, paper_n: usize) -> String {
-    let (lo, hi) = wilson_interval(m.count, m.of, Z_95);
-    let (plo, phi) = wilson_interval((figure * paper_n as f64).round() as usize, paper_n, Z_95);
+    let ((lo, hi), (plo, phi)) = intervals(m, figure, paper_n);
     let (side, bound) = if lo > phi {
         ("above", format!("up to {}", fmt_rate(phi)))
     } else {

@@ -142,6 +142,7 @@ pub(super) fn run(
         .last()
         .map_or([0.0; 2], |s| [s.state[0], s.state[1]]);
     let (nearest, nearest_clearance) = nearest_obstacle(regular, end);
+    let u1_peak = max_control_from(&relaxed, 0, f64::NEG_INFINITY);
     let fig4 = Fig4Facts {
         plain_outcome: plain.outcome(),
         plain_infeasible_at: plain.infeasible_at,
@@ -157,8 +158,8 @@ pub(super) fn run(
             .collect(),
         relaxed_outcome: relaxed.outcome(),
         relaxed_arrival: relaxed.arrival_time,
-        relaxed_max_u1: max_control(&relaxed, 0),
-        relaxed_max_u1_at: max_control_from(&relaxed, 0, f64::NEG_INFINITY).1,
+        relaxed_max_u1: u1_peak.0,
+        relaxed_max_u1_at: u1_peak.1,
         relaxed_max_u1_after_transient: max_control_from(&relaxed, 0, TRANSIENT).0,
         relaxed_max_u2: max_control(&relaxed, 1),
         u_max: [regular.limits.u1_max, regular.limits.u2_max],
