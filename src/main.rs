@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use feasible::api::{Event, Model, MonteCarloOptions, SimOptions, SystemScenario};
+use feasible::core::closed_loop::ControllerKind;
 use feasible::io::{BROKEN_PIPE_EXIT, IoError, Shard, check_output, check_output_dir};
 use feasible::learn::{format_evaluation, format_table};
 use feasible::report::progress::{EventLog, Reporter};
@@ -83,6 +84,12 @@ struct MontecarloArgs {
     /// Samples per point of the (p1, p2) grid that tunes the gains baseline.
     #[arg(long, default_value_t = 10_000)]
     grid_samples: usize,
+    /// Closed-loop controller of every compared controller: `default` (sampled-data
+    /// check, deadlock escape, detour tie-break, learned rows relaxed on conflict) or
+    /// `paper` (one QP per step, nothing else). Default: the scenario's
+    /// `[closed_loop] controller`.
+    #[arg(long, value_parser = parse_controller)]
+    controller: Option<ControllerKind>,
 }
 
 #[derive(clap::Args)]
@@ -173,9 +180,16 @@ struct SimulateArgs {
     relax_bounds: bool,
     /// Activation clearance (m) of the detour tie-break of the heading CLF
     /// (robot, closed loop only; 0 turns it off). Default: the scenario's
-    /// `[closed_loop] detour_clearance` (off when absent).
+    /// `[closed_loop] detour_clearance`, else v_max / u1_max with the default
+    /// controller and off with the paper's.
     #[arg(long)]
     detour_clearance: Option<f64>,
+    /// Closed-loop controller: `default` (sampled-data check, deadlock escape,
+    /// learned rows relaxed on conflict; the robot adds the detour tie-break) or
+    /// `paper` (one QP per step, nothing else). Default: the scenario's
+    /// `[closed_loop] controller`.
+    #[arg(long, value_parser = parse_controller)]
+    controller: Option<ControllerKind>,
     /// Output folder (not `out`, which is `reproduce`'s).
     #[arg(long, default_value = "simulation")]
     out: PathBuf,
@@ -223,6 +237,11 @@ macro_rules! out {
     };
 }
 
+fn parse_controller(s: &str) -> Result<ControllerKind, String> {
+    ControllerKind::from_name(s)
+        .ok_or_else(|| format!("unknown controller `{s}`: `default` or `paper`"))
+}
+
 fn parse_features(s: &str) -> Result<String, String> {
     feasible::api::feature_key(s).map(str::to_owned)
 }
@@ -253,6 +272,7 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
         relax_bounds: args.relax_bounds,
         detour_clearance: args.detour_clearance,
         all_cases: args.all_destinations,
+        controller: args.controller,
     };
     feasible::api::no_run_options(&*scenario, &opts)?;
     let report = scenario.simulate_to(model.as_ref(), &opts, Some(&args.out))?;
@@ -382,6 +402,7 @@ fn run_montecarlo(args: MontecarloArgs) -> Result<()> {
         braking_gain: args.braking_gain,
         grid_samples: args.grid_samples,
         quiet: args.json,
+        controller: args.controller,
     };
     opts.validate()?;
     let pool = feasible::api::thread_pool(args.threads)?;

@@ -60,7 +60,11 @@ fn model_arg() -> String {
 fn simulate_regular_is_infeasible_near_obstacle_a() {
     let dir = tempfile::tempdir().unwrap();
     let stdout = ok(
-        &run_in(dir.path(), &["simulate", "robot-regular"], None),
+        &run_in(
+            dir.path(),
+            &["simulate", "robot-regular", "--controller", "paper"],
+            None,
+        ),
         "simulate",
     );
     assert!(stdout.contains("QP infeasible at t ="), "{stdout}");
@@ -130,6 +134,8 @@ fn detour_clearance_flag() {
             &[
                 "simulate",
                 "robot-irregular",
+                "--controller",
+                "paper",
                 "--detour-clearance",
                 "10",
                 "--out",
@@ -143,12 +149,39 @@ fn detour_clearance_flag() {
     let off = ok(
         &run_in(
             dir.path(),
-            &["simulate", "robot-irregular", "--out", "off"],
+            &[
+                "simulate",
+                "robot-irregular",
+                "--controller",
+                "paper",
+                "--out",
+                "off",
+            ],
             None,
         ),
         "detour off",
     );
     assert!(off.contains("QP infeasible"), "{off}");
+    // The default closed loop has the tie-break at v_max / u1_max = 10 m: the
+    // same run as `on`, less the paper's loop's one QP per step.
+    let ours = ok(
+        &run_in(
+            dir.path(),
+            &["simulate", "robot-irregular", "--out", "ours"],
+            None,
+        ),
+        "default controller",
+    );
+    assert!(ours.contains("arrived at"), "{ours}");
+    fails(
+        &run_in(
+            dir.path(),
+            &["simulate", "robot-irregular", "--controller", "fast"],
+            None,
+        ),
+        &["unknown controller `fast`", "`default` or `paper`"],
+        "--controller fast",
+    );
     for bad in ["--detour-clearance=-1", "--detour-clearance=nan"] {
         fails(
             &run_in(dir.path(), &["simulate", "robot-irregular", bad], None),

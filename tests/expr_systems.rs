@@ -2,7 +2,7 @@
 //! expressions against the built-in `acc` (labels, training table, closed
 //! loop), the double integrator's plain and learned outcomes, and the
 //! messages of bad expressions.
-use feasible::core::simulate::Outcome;
+use feasible::core::simulate::{ClosedLoop, Outcome};
 use feasible::learn::problem::{Region, label_all_uncached, sample_many};
 use feasible::learn::train;
 use feasible::systems::acc::AccScenario;
@@ -53,9 +53,12 @@ fn acc_expr_trains_the_builtin_table() {
     let model = expr.ops.train(&settings, 1, &|_, _, _| {}).unwrap();
     assert_eq!(model.table, trained.table);
     assert_eq!(model.hypersurfaces(), trained.final_surfaces());
-    let plain = expr.ops.simulate(None).unwrap();
+    let plain = expr.ops.simulate(None, &ClosedLoop::default()).unwrap();
     assert_eq!(plain.outcome, Outcome::Infeasible, "{}", plain.summary);
-    let run = expr.ops.simulate(Some(&model.hypersurfaces())).unwrap();
+    let run = expr
+        .ops
+        .simulate(Some(&model.hypersurfaces()), &ClosedLoop::default())
+        .unwrap();
     assert_eq!(run.outcome, Outcome::Completed, "{}", run.summary);
     assert!(run.min_clearance >= 0.0, "{}", run.summary);
 }
@@ -65,11 +68,14 @@ fn acc_expr_trains_the_builtin_table() {
 #[test]
 fn double_integrator_plain_infeasible_learned_arrives() {
     let di = scenario("scenarios/double_integrator.toml");
-    let plain = di.ops.simulate(None).unwrap();
+    let plain = di.ops.simulate(None, &ClosedLoop::default()).unwrap();
     assert_eq!(plain.outcome, Outcome::Infeasible, "{}", plain.summary);
     let settings = di.ops.learn_settings().clone();
     let model = di.ops.train(&settings, 1, &|_, _, _| {}).unwrap();
-    let run = di.ops.simulate(Some(&model.hypersurfaces())).unwrap();
+    let run = di
+        .ops
+        .simulate(Some(&model.hypersurfaces()), &ClosedLoop::default())
+        .unwrap();
     assert_eq!(run.outcome, Outcome::Arrived, "{}", run.summary);
     assert!(run.min_clearance >= 0.0, "{}", run.summary);
 }

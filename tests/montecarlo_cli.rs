@@ -149,7 +149,7 @@ fn closed_loop_settings_reach_the_episodes() {
     let file = dir.path().join("detour.toml");
     std::fs::write(
         &file,
-        format!("{text}\n[closed_loop]\ndetour_clearance = 10.0\n"),
+        format!("{text}\n[closed_loop]\ncontroller = \"paper\"\n"),
     )
     .unwrap();
     let file = file.to_str().unwrap();
@@ -180,18 +180,18 @@ fn closed_loop_settings_reach_the_episodes() {
     let (detour_json, detour_rows) = study(file, &dir.path().join("detour"));
     assert_ne!(
         default_json, detour_json,
-        "the detour clearance changed no count"
+        "the paper's closed loop changed no count"
     );
     let changed: Vec<usize> = (0..episodes)
         .filter(|&k| default_rows[k] != detour_rows[k])
         .collect();
     assert!(!changed.is_empty());
     // Each changed episode, replayed by `simulate` from its exported file (which
-    // carries the `[closed_loop]` table), gives the row of the detour study.
+    // carries the `[closed_loop]` table), gives the row of the paper-loop study.
     for &k in changed.iter().take(3) {
         let episode = dir.path().join("detour").join(format!("episode_{k}.toml"));
         let toml = std::fs::read_to_string(&episode).unwrap();
-        assert!(toml.contains("detour_clearance = 10.0"), "{toml}");
+        assert!(toml.contains("controller = \"paper\""), "{toml}");
         let seed = toml
             .split("--seed ")
             .nth(1)

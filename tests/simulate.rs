@@ -1,4 +1,5 @@
 //! Closed-loop behaviour of the shipped scenarios (paper Fig. 4).
+use feasible::core::closed_loop::ControllerKind;
 use feasible::core::lp2d::box_lp_feasible;
 use feasible::core::simulate::Outcome;
 use feasible::systems::unicycle::{
@@ -17,7 +18,8 @@ fn spec(s: &Scenario, relax: bool) -> RunSpec {
 /// Fig. 4a: the plain QP goes infeasible near obstacle A before reaching (40, 35).
 #[test]
 fn plain_qp_goes_infeasible_near_obstacle_a() {
-    let s = Scenario::load("robot-regular").unwrap();
+    let mut s = Scenario::load("robot-regular").unwrap();
+    s.closed_loop.controller = ControllerKind::Paper;
     let t = simulate(&s, &[], &spec(&s, false)).unwrap();
     let at = t.infeasible_at.expect("the plain QP should go infeasible");
     assert!(at < s.t_f);
@@ -87,6 +89,7 @@ fn same_seed_same_bytes() {
 #[test]
 fn detour_tie_break_resolves_the_head_on_deadlock() {
     let mut s = Scenario::load("robot-regular").unwrap();
+    s.closed_loop.controller = ControllerKind::Paper;
     s.obstacles.truncate(1);
     s.obstacles[0].at = [20.0, 0.0];
     s.start = [8.0, 0.0, 0.0, 0.0];
@@ -114,6 +117,28 @@ fn detour_tie_break_resolves_the_head_on_deadlock() {
     // Off again: byte-identical to the plain run (the tie-break is the only change).
     s.closed_loop.detour_clearance = None;
     assert_eq!(trajectory_csv(&run(&s)), trajectory_csv(&plain));
+}
+
+/// The same head-on standstill in the default closed loop with the
+/// tie-break turned off (`detour_clearance = 0`): the loop detects the
+/// standstill and the robot's escape (the heading aimed past the disk's
+/// shadow) takes it around, clear; the paper's loop stays stalled.
+#[test]
+fn default_loop_escapes_the_head_on_standstill() {
+    let mut s = Scenario::load("robot-regular").unwrap();
+    s.obstacles.truncate(1);
+    s.obstacles[0].at = [20.0, 0.0];
+    s.start = [8.0, 0.0, 0.0, 0.0];
+    s.destination = [40.0, 0.0];
+    s.closed_loop.detour_clearance = Some(0.0);
+    s.validate().unwrap();
+    let ours = simulate(&s, &[], &spec(&s, false)).unwrap();
+    let escaped = ours.steps.iter().filter(|st| st.escaping).count();
+    assert!(escaped > 0, "{}", ours.summary());
+    assert!(ours.succeeded(), "{}", ours.summary());
+    s.closed_loop.controller = ControllerKind::Paper;
+    let paper = simulate(&s, &[], &spec(&s, false)).unwrap();
+    assert_eq!(paper.outcome(), Outcome::Stalled, "{}", paper.summary());
 }
 
 /// A negative activation clearance is refused when the scenario is validated.

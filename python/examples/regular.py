@@ -4,7 +4,9 @@
 
 Trains robot-regular (about half a second), prints the iteration table, labels a
 band of states with and without the learned row, simulates the plain and the
-learned CBF-CLF-QP to destination a, and, when matplotlib is installed (it is
+learned CBF-CLF-QP to destination a in the paper's closed loop (``controller="paper"``:
+one QP per step; the default closed loop's detour would steer the plain QP around
+this trap), and, when matplotlib is installed (it is
 an example-only dependency), writes DIR/regular.png: the hypersurface H = 0
 around the obstacle type, and both runs on the map.
 """
@@ -46,8 +48,8 @@ def main() -> None:
         print(f"{name:>8}: {admissible.sum()} admissible of {n}, infeasibility rate {rate:.4f}")
 
     runs = {
-        "plain": sc.simulate(destination=sc.destination),
-        "learned": sc.simulate(model=model, destination=sc.destination),
+        "plain": sc.simulate(destination=sc.destination, controller="paper"),
+        "learned": sc.simulate(model=model, destination=sc.destination, controller="paper"),
     }
     for name, run in runs.items():
         print(f"{name:>8}: {run.summary}")

@@ -119,8 +119,10 @@ class Scenario:
         detour_clearance: Optional[float] = None,
         all_cases: bool = False,
         out: Optional[_Path] = None,
+        controller: Optional[str] = None,
     ) -> Union["Trajectory", Dict[str, "Trajectory"]]:
-        """One closed-loop run (``feasible simulate``); robot options: ``destination``,
+        """One closed-loop run (``feasible simulate``); ``controller``: ``"default"``
+        (our closed loop) or ``"paper"``; robot options: ``destination``,
         sensor ``seed``, ``relax_bounds``, ``detour_clearance``, ``all_cases`` (every
         test case, ``--all-destinations``: returns a dict case -> ``Trajectory``).
         With ``out``, writes the files ``feasible simulate --out OUT`` writes."""
@@ -136,6 +138,7 @@ class Scenario:
         grid_samples: Optional[int] = 10000,
         progress: Union[bool, None, Callable[[str, int, int], object]] = False,
         threads: Optional[int] = None,
+        controller: Optional[str] = None,
     ) -> Dict[str, Any]:
         """The random-map study (``feasible montecarlo``, robot scenarios), one learned
         controller per entry of ``constraints`` (a ``Model`` or a model file; a list

@@ -29,8 +29,10 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList, PyTuple};
 
 use feasible::api::{
-    AppError, Event, Model as AnyModel, ModelSource, MonteCarloOptions, RunRecord, SimOptions, SystemScenario,
+    AppError, Event, Model as AnyModel, ModelSource, MonteCarloOptions, RunRecord, SimOptions,
+    SystemScenario,
 };
+use feasible::core::closed_loop::ControllerKind;
 use feasible::core::controller::ControlError;
 use feasible::core::learned::Hypersurface;
 use feasible::core::qp::{QpError, QpProblem, QpSettings, QpSolver, QpStatus};
@@ -93,6 +95,18 @@ fn arg_u64(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<u64> {
             "{name} must be a non-negative integer (at most 2**64 - 1), got {shown}"
         ))
     })
+}
+
+/// The ``controller`` argument: ``"default"``, ``"paper"`` or ``None`` (the scenario's).
+fn controller_arg(name: Option<String>) -> PyResult<Option<ControllerKind>> {
+    name.map(|n| {
+        ControllerKind::from_name(&n).ok_or_else(|| {
+            value_err(format!(
+                "controller must be \"default\" or \"paper\", got {n:?}"
+            ))
+        })
+    })
+    .transpose()
 }
 
 fn opt_u64(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<u64>> {
@@ -831,9 +845,12 @@ impl Scenario {
     /// ``trajectory.csv``), or with ``all_cases`` a dict case name ->
     /// ``Trajectory``. With ``out``, writes the files ``feasible simulate
     /// --out OUT`` writes (CSVs, ``summary.json``, figures, ``outcomes.csv``).
+    /// ``controller``: ``"default"`` (our closed loop) or ``"paper"`` (the
+    /// paper's, one QP per step); default: the scenario's ``[closed_loop]
+    /// controller``.
     #[pyo3(
-        signature = (model = None, destination = None, seed = None, relax_bounds = false, detour_clearance = None, all_cases = false, out = None),
-        text_signature = "($self, model=None, destination=None, seed=0, relax_bounds=False, detour_clearance=None, all_cases=False, out=None)"
+        signature = (model = None, destination = None, seed = None, relax_bounds = false, detour_clearance = None, all_cases = false, out = None, controller = None),
+        text_signature = "($self, model=None, destination=None, seed=0, relax_bounds=False, detour_clearance=None, all_cases=False, out=None, controller=None)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
@@ -846,7 +863,9 @@ impl Scenario {
         detour_clearance: Option<f64>,
         all_cases: bool,
         out: Option<PathBuf>,
+        controller: Option<String>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let controller = controller_arg(controller)?;
         let seed = opt_u64(seed, "seed")?;
         let model = self.model_arg(model)?;
         if self.inner.takes_run_options() {
@@ -874,6 +893,7 @@ impl Scenario {
             relax_bounds,
             detour_clearance,
             all_cases,
+            controller,
         };
         let scenario = self.inner.clone();
         if !all_cases && out.is_none() {
@@ -915,9 +935,11 @@ impl Scenario {
     /// ``montecarlo.svg`` and the episodes of ``export_episodes`` as scenario
     /// files. Returns a dict ``{"controllers": [...], "table": str}`` (the
     /// JSON and the table of the command line). ``progress`` as for ``train``.
+    /// ``controller``: the closed loop of every compared controller, as for
+    /// ``simulate``.
     #[pyo3(
-        signature = (constraints = None, episodes = None, seed = None, mix = None, out = None, export_episodes = None, braking_gain = 1.0, grid_samples = None, progress = ProgressArg::Flag(false), threads = None),
-        text_signature = "($self, constraints=None, episodes=1000, seed=1, mix=None, out=None, export_episodes=None, braking_gain=1.0, grid_samples=10000, progress=False, threads=None)"
+        signature = (constraints = None, episodes = None, seed = None, mix = None, out = None, export_episodes = None, braking_gain = 1.0, grid_samples = None, progress = ProgressArg::Flag(false), threads = None, controller = None),
+        text_signature = "($self, constraints=None, episodes=1000, seed=1, mix=None, out=None, export_episodes=None, braking_gain=1.0, grid_samples=10000, progress=False, threads=None, controller=None)"
     )]
     #[allow(clippy::too_many_arguments)]
     fn montecarlo<'py>(
@@ -933,7 +955,9 @@ impl Scenario {
         grid_samples: Option<&Bound<'py, PyAny>>,
         progress: ProgressArg<'py>,
         threads: Option<&Bound<'py, PyAny>>,
+        controller: Option<String>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let controller = controller_arg(controller)?;
         let mut groups = Vec::new();
         for item in constraints.into_iter().flatten() {
             let members: Vec<Bound<'py, PyAny>> = match item.cast::<PyList>() {
@@ -969,6 +993,7 @@ impl Scenario {
             braking_gain,
             grid_samples: opt_u64(grid_samples, "grid_samples")?.unwrap_or(10_000) as usize,
             quiet: true,
+            controller,
         };
         let threads = opt_u64(threads, "threads")?;
         let sink = match &progress {

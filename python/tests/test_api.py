@@ -145,7 +145,7 @@ def test_row_is_the_derivative_of_h_along_the_dynamics(regular, regular_model):
 
 
 def test_trajectory_columns(regular):
-    run = regular.simulate()
+    run = regular.simulate(controller="paper")
     n = len(run)
     assert run.t.shape == (n,) and run.states.shape == (n, 4) and run.controls.shape == (n, 2)
     assert run.state_names == ["x", "y", "theta", "v"] and run.control_names == ["u1", "u2"]

@@ -82,8 +82,11 @@ def test_trained_paper_features_equal_cli(tmp_path, cli, regular):
         ("robot-regular", ["--seed", 2, "--destination", "40,10"], {"seed": 2, "destination": (40, 10)}),
         ("robot-regular", ["--relax-bounds"], {"relax_bounds": True}),
         ("robot-irregular", ["--detour-clearance", 10], {"detour_clearance": 10.0}),
+        ("robot-regular", ["--controller", "paper"], {"controller": "paper"}),
         ("overtaking", [], {}),
+        ("overtaking", ["--controller", "paper"], {"controller": "paper"}),
         ("acc", [], {}),
+        ("acc", ["--controller", "paper"], {"controller": "paper"}),
     ],
 )
 def test_trajectory_csv_equals_cli(tmp_path, cli, name, args, kwargs):

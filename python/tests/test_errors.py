@@ -133,6 +133,12 @@ def test_simulate_arguments(regular):
         feasible.Scenario.builtin("acc").simulate(destination=(1, 2))
     with pytest.raises(ValueError, match="detour_clearance"):
         regular.simulate(detour_clearance=-1.0)
+    with pytest.raises(ValueError, match='controller must be "default" or "paper", got "fast"'):
+        regular.simulate(controller="fast")
+    # The paper's loop and ours part on the paper's map (Fig. 4a: the plain QP
+    # goes infeasible only in the paper's loop).
+    assert regular.simulate(controller="paper").outcome == "infeasible"
+    assert regular.simulate().outcome == "arrived"
 
 
 @pytest.mark.parametrize(

@@ -186,6 +186,11 @@ pub struct HardRow<const M: usize> {
     pub learned_h: Option<f64>,
     /// Relaxed with its own slack variable.
     pub soft: bool,
+    /// The barrier's `psi` chain when it is a HOCBF row (pushed by
+    /// [`CbfQp::push_barrier`]), for the sampled-data check of the closed loop.
+    pub chain: Option<BarrierRow<M>>,
+    /// The obstacle whose rows these are (set by [`CbfQp::set_owner`]).
+    pub owner: Option<usize>,
 }
 
 /// The result of one QP.
@@ -275,6 +280,8 @@ pub struct CbfQp<const M: usize> {
     rows: Vec<HardRow<M>>,
     clfs: Vec<ClfRow<M>>,
     reference: Option<[f64; M]>,
+    /// The obstacle of the rows being pushed ([`Self::set_owner`]).
+    owner: Option<usize>,
     admissible: bool,
     a: Vec<f64>,
     b: Vec<f64>,
@@ -339,6 +346,7 @@ impl<const M: usize> CbfQp<M> {
             rows: Vec::with_capacity(hard_rows),
             clfs: Vec::with_capacity(clf_rows),
             reference: None,
+            owner: None,
             admissible: true,
             a: Vec::with_capacity(vars * rows),
             b: Vec::with_capacity(rows),
@@ -383,6 +391,7 @@ impl<const M: usize> CbfQp<M> {
         self.rows.clear();
         self.clfs.clear();
         self.reference = None;
+        self.owner = None;
         self.admissible = true;
         self.relaxed_on_conflict = false;
         self.solved = None;
@@ -397,6 +406,8 @@ impl<const M: usize> CbfQp<M> {
             tag,
             learned_h: None,
             soft: false,
+            chain: None,
+            owner: self.owner,
         });
     }
 
@@ -404,6 +415,42 @@ impl<const M: usize> CbfQp<M> {
     pub fn push_barrier(&mut self, row: &BarrierRow<M>, tag: RowTag) {
         self.admissible &= row.admissible();
         self.push_hard(row.row, tag);
+        if let Some(last) = self.rows.last_mut() {
+            last.chain = Some(*row);
+        }
+    }
+
+    /// Marks the rows pushed from now on as obstacle `owner`'s (`None`: rows
+    /// of no obstacle); [`crate::core::plant::build_qp`] sets it around each
+    /// obstacle's rows.
+    pub fn set_owner(&mut self, owner: Option<usize>) {
+        self.owner = owner;
+    }
+
+    /// Tightens hard row `index` (in [`Self::rows`] order) to `a . u + c >= margin`
+    /// (the sampled-data margin of the closed loop, `docs/method.md`, section 2.1).
+    pub fn tighten(&mut self, index: usize, margin: f64) {
+        if let Some(r) = self.rows.get_mut(index) {
+            r.row.c -= margin;
+            self.solved = None;
+            self.assembled = false;
+            self.closed = None;
+        }
+    }
+
+    /// The reference control of the cost, if one was set.
+    pub fn reference(&self) -> Option<[f64; M]> {
+        self.reference
+    }
+
+    /// After a feasible solve with control `u`: the objective gave way, i.e.
+    /// some CLF relaxation is positive or `u` is off the reference (above
+    /// `tol`), as at the standstill equilibria of `docs/method.md`, section 4.1.
+    pub fn objective_unmet(&self, u: &[f64; M], tol: f64) -> bool {
+        self.deltas().iter().any(|d| *d > tol)
+            || self
+                .reference
+                .is_some_and(|r| r.iter().zip(u).any(|(r, u)| (r - u).abs() > tol))
     }
 
     /// Adds a learned feasibility row `dH/dz . z' + pH H >= 0` with its `H`;
@@ -421,6 +468,8 @@ impl<const M: usize> CbfQp<M> {
             tag,
             learned_h: Some(h),
             soft: self.settings.soften_learned_outside && h < 0.0,
+            chain: None,
+            owner: self.owner,
         });
         Ok(())
     }
@@ -543,11 +592,22 @@ impl<const M: usize> CbfQp<M> {
 
     /// Solves the QP with the rows pushed since [`Self::clear`].
     pub fn solve(&mut self) -> Result<QpOutcome<M>, ControlError> {
+        self.solve_relaxing(false)
+    }
+
+    /// [`Self::solve`]; when the QP is infeasible with hard learned rows and
+    /// `relax_on_conflict` or [`CbfQpSettings::relax_on_conflict`] is set,
+    /// solves it again with every learned row relaxed (the closed loop's
+    /// default controller, `docs/method.md`, section 8.7).
+    pub fn solve_relaxing(
+        &mut self,
+        relax_on_conflict: bool,
+    ) -> Result<QpOutcome<M>, ControlError> {
         self.relaxed_on_conflict = false;
         let outcome = self.solve_rows()?;
         let hard_learned = |r: &HardRow<M>| r.learned_h.is_some() && !r.soft;
         if outcome == QpOutcome::Infeasible
-            && self.settings.relax_on_conflict
+            && (relax_on_conflict || self.settings.relax_on_conflict)
             && self.rows.iter().any(hard_learned)
         {
             for r in self.rows.iter_mut().filter(|r| r.learned_h.is_some()) {

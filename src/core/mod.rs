@@ -7,7 +7,8 @@
 //! Goldfarb–Idnani solver) → [`controller`] (the CBF–CLF–QP of eqs. "obj",
 //! "objf") → [`learned`] (the learned feasibility row, eq. "feaset") →
 //! [`plant`] (a problem stated once: rows of the system, its obstacles and
-//! goal) → [`simulate`] (the closed loop). [`lp2d`] is the exact 2-D LP
+//! goal) → [`simulate`] (the closed loop, with [`closed_loop`]'s sampled-data
+//! check and deadlock escape). [`lp2d`] is the exact 2-D LP
 //! feasibility oracle the tests check the solver against. [`expr`] compiles
 //! user-written text (`f`, `g`, barriers, CLFs, features) into programs
 //! evaluated on the same scalars, so user systems differentiate like built-in ones.
@@ -15,6 +16,7 @@
 pub mod barrier;
 pub mod check;
 pub mod clf;
+pub mod closed_loop;
 pub mod composed;
 pub mod controller;
 pub mod expr;

@@ -10,6 +10,7 @@
 //! whose type has a learned constraint, one learned row per hypersurface.
 
 use crate::core::barrier::Row;
+use crate::core::closed_loop::Escape;
 use crate::core::controller::{CbfQp, CbfQpSettings, ControlError, QpOutcome, RowError, RowTag};
 use crate::core::learned::{FeatureMap, Hypersurface, learned_rows};
 use crate::core::system::ControlAffine;
@@ -68,6 +69,30 @@ pub trait Plant<const N: usize, const M: usize>: Sync {
         scene: Scene<'_, Self::Obstacle>,
         qp: &mut CbfQp<M>,
     ) -> Result<(), RowError>;
+    /// The objective while the closed loop resolves a standstill
+    /// (`docs/method.md`, section 4.1); `Ok(false)` when no escape applies
+    /// any more (then nothing is pushed and the loop returns to
+    /// [`Self::objective`]).
+    ///
+    /// Default, for any plant: the objective, with the reference control
+    /// moved by half the input box along a direction orthogonal to every row
+    /// that held the system ([`Escape::reference`]): the escape slides along
+    /// the blocking barriers instead of pushing into them, and ends once the
+    /// system moves again ([`Escape::released`]). A plant whose
+    /// standstill no control direction resolves (the unicycle at rest, whose
+    /// disk row does not see the turn rate) overrides it.
+    #[allow(clippy::too_many_arguments)]
+    fn escape_objective(
+        &self,
+        goal: &Self::Goal,
+        x: &[f64; N],
+        t: f64,
+        scene: Scene<'_, Self::Obstacle>,
+        escape: &Escape<M>,
+        qp: &mut CbfQp<M>,
+    ) -> Result<bool, RowError> {
+        slide_escape(self, goal, x, t, scene, escape, qp)
+    }
     /// The learned rows of `surfaces` at `(x, t)` for obstacle `o`, each
     /// handed to `emit` with its `H(z)`. Default: [`learned_rows`] (one
     /// feature Jacobian by forward-mode AD for all surfaces).
@@ -110,6 +135,33 @@ pub trait Plant<const N: usize, const M: usize>: Sync {
     fn clearance(&self, o: &Self::Obstacle, x: &[f64; N], t: f64) -> f64;
     /// Distance to the goal, or `None` when the goal has no position.
     fn goal_distance(&self, goal: &Self::Goal, x: &[f64; N]) -> Option<f64>;
+}
+
+/// The generic escape of [`Plant::escape_objective`]: `plant`'s objective
+/// with the reference control moved along [`Escape::tangent`] by half the
+/// input box; `Ok(false)` (nothing pushed) once released or without a tangent.
+#[allow(clippy::too_many_arguments)]
+pub fn slide_escape<P, const N: usize, const M: usize>(
+    plant: &P,
+    goal: &P::Goal,
+    x: &[f64; N],
+    t: f64,
+    scene: Scene<'_, P::Obstacle>,
+    escape: &Escape<M>,
+    qp: &mut CbfQp<M>,
+) -> Result<bool, RowError>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    if escape.released || escape.tangent().is_none() {
+        return Ok(false);
+    }
+    plant.objective(goal, x, t, scene, qp)?;
+    let base = qp.reference().unwrap_or([0.0; M]);
+    if let Some(r) = escape.reference(base, &plant.qp_settings().bounds) {
+        qp.set_reference(r);
+    }
+    Ok(true)
 }
 
 /// The obstacles of a scene and which of them are active.
@@ -172,19 +224,66 @@ pub fn build_qp<P, const N: usize, const M: usize>(
 where
     P: Plant<N, M> + ?Sized,
 {
+    build_qp_escaping(plant, qp, x, t, goal, scene, learned, None).map(|_| ())
+}
+
+/// Clears `qp` and pushes the rows that do not depend on learning or the
+/// goal: the plant's state rows, then each active obstacle's rows (marked
+/// with its index, [`CbfQp::set_owner`]), in the order [`build_qp`] uses.
+pub fn push_hard_rows<P, const N: usize, const M: usize>(
+    plant: &P,
+    qp: &mut CbfQp<M>,
+    x: &[f64; N],
+    t: f64,
+    scene: Scene<'_, P::Obstacle>,
+) -> Result<(), RowError>
+where
+    P: Plant<N, M> + ?Sized,
+{
     qp.clear();
     plant.state_rows(x, t, qp)?;
     for (i, o) in scene.active() {
+        qp.set_owner(Some(i));
         plant.obstacle_rows(o, i, x, t, qp)?;
     }
+    qp.set_owner(None);
+    Ok(())
+}
+
+/// [`build_qp`] with the escape objective of a standstill being resolved
+/// ([`Plant::escape_objective`]); `Ok(true)` when the escape objective was used.
+#[allow(clippy::too_many_arguments)]
+pub fn build_qp_escaping<P, const N: usize, const M: usize>(
+    plant: &P,
+    qp: &mut CbfQp<M>,
+    x: &[f64; N],
+    t: f64,
+    goal: &P::Goal,
+    scene: Scene<'_, P::Obstacle>,
+    learned: &[Option<&Learned<P::Features>>],
+    escape: Option<&Escape<M>>,
+) -> Result<bool, RowError>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    push_hard_rows(plant, qp, x, t, scene)?;
     for (i, o) in scene.active() {
         if let Some(Some(l)) = learned.get(i) {
+            qp.set_owner(Some(i));
             plant.learned_rows(&l.features, &l.surfaces, x, t, o, &mut |row, value| {
                 qp.push_learned(row, value, RowTag::new("learned", i))
             })?;
         }
     }
-    plant.objective(goal, x, t, scene, qp)
+    qp.set_owner(None);
+    // A declined escape pushes nothing; the objective follows.
+    if let Some(e) = escape
+        && plant.escape_objective(goal, x, t, scene, e, qp)?
+    {
+        return Ok(true);
+    }
+    plant.objective(goal, x, t, scene, qp)?;
+    Ok(false)
 }
 
 /// [`build_qp`] then solve.

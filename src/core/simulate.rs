@@ -10,8 +10,10 @@
 
 use thiserror::Error;
 
-use crate::core::controller::{ControlError, QpOutcome, RowTag};
-use crate::core::plant::{Learned, Plant, Scene, build_qp, plant_qp};
+pub use crate::core::closed_loop::{ClosedLoop, ControllerKind, StallRule};
+use crate::core::closed_loop::{DeadlockRule, Escape, SampledData};
+use crate::core::controller::{CbfQp, ControlError, QpOutcome, RowTag};
+use crate::core::plant::{Learned, Plant, Scene, build_qp_escaping, plant_qp, push_hard_rows};
 use crate::core::system::ControlAffine;
 
 /// Which obstacles are active at a step.
@@ -27,25 +29,6 @@ pub struct AllActive;
 impl<const N: usize, O> Sensing<N, O> for AllActive {
     fn sense(&mut self, _x: &[f64; N], _t: f64, _obstacles: &[O], sensed: &mut [bool]) {
         sensed.fill(true);
-    }
-}
-
-/// When a run that is still moving counts as stalled (`docs/method.md`, section 9).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StallRule {
-    /// Speed below which the system counts as stopped (default: 1e-3).
-    pub speed: f64,
-    /// Time it must stay below that speed, to the end of the run and away
-    /// from the goal (default: 5 s).
-    pub duration: f64,
-}
-
-impl Default for StallRule {
-    fn default() -> Self {
-        Self {
-            speed: 1e-3,
-            duration: 5.0,
-        }
     }
 }
 
@@ -82,6 +65,29 @@ pub struct Step<const N: usize, const M: usize> {
     pub relaxed: bool,
     /// Every learned row was relaxed because the QP with them was infeasible.
     pub relaxed_on_conflict: bool,
+    /// Largest sampled-data margin applied to a row of this step (0: none;
+    /// `docs/method.md`, section 2.1).
+    pub margin: f64,
+    /// The escape objective of a standstill was used (section 4.1).
+    pub escaping: bool,
+}
+
+impl<const N: usize, const M: usize> Step<N, M> {
+    /// A step with no control applied (the last one, or the infeasible one).
+    fn without_control(t: f64, state: [f64; N], active: Vec<usize>) -> Self {
+        Self {
+            t,
+            state,
+            control: None,
+            active,
+            binding: Vec::new(),
+            learned_h: None,
+            relaxed: false,
+            relaxed_on_conflict: false,
+            margin: 0.0,
+            escaping: false,
+        }
+    }
 }
 
 /// How a run ended (`docs/method.md`, section 9).
@@ -139,6 +145,9 @@ pub struct Trajectory<const N: usize, const M: usize> {
     /// Start of the final stretch below the stall speed, when it lasted at
     /// least the stall time (see [`StallRule`]); arrival takes precedence.
     pub stalled_at: Option<f64>,
+    /// Steps whose sampled-data check could not be met (the last feasible
+    /// control was applied; `docs/method.md`, section 2.1).
+    pub sampled_shortfalls: usize,
 }
 
 impl<const N: usize, const M: usize> Trajectory<N, M> {
@@ -191,6 +200,9 @@ impl<const N: usize, const M: usize> Trajectory<N, M> {
             relaxed_steps: self.relaxed_steps(),
             relaxed_share: self.relaxed_share(),
             conflict_steps: self.conflict_steps(),
+            margin_steps: self.steps.iter().filter(|s| s.margin > 0.0).count(),
+            escape_steps: self.steps.iter().filter(|s| s.escaping).count(),
+            sampled_shortfalls: self.sampled_shortfalls,
         }
     }
 
@@ -257,6 +269,12 @@ pub struct RunSummary {
     pub relaxed_share: f64,
     /// Steps whose learned rows were all relaxed on conflict.
     pub conflict_steps: usize,
+    /// Steps with a sampled-data margin on some row (`docs/method.md`, section 2.1).
+    pub margin_steps: usize,
+    /// Steps that used the escape objective of a standstill (section 4.1).
+    pub escape_steps: usize,
+    /// Steps whose sampled-data check could not be met.
+    pub sampled_shortfalls: usize,
 }
 
 /// Errors that stop a simulation.
@@ -287,10 +305,12 @@ pub enum SimError {
 }
 
 /// Simulates `plant` from `spec` among `obstacles` (learned constraint
-/// `learned[i]` for obstacle `i`, or `None`), sensing with `sensing`.
+/// `learned[i]` for obstacle `i`, or `None`), sensing with `sensing`, with
+/// the closed-loop mechanisms of `closed_loop` (`docs/method.md`, sections
+/// 2.1 and 4.1).
 ///
-/// `speed` says how fast the system moves at a state, for the stall rule
-/// (`None`: never stalled).
+/// `speed` says how fast the system moves at a state, for the stall and
+/// deadlock rules (`None`: never at rest).
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<P, S, const N: usize, const M: usize>(
     plant: &P,
@@ -299,7 +319,7 @@ pub fn simulate<P, S, const N: usize, const M: usize>(
     learned: &[Option<&Learned<P::Features>>],
     sensing: &mut S,
     speed: &dyn Fn(&[f64; N]) -> Option<f64>,
-    stall: StallRule,
+    closed_loop: &ClosedLoop,
 ) -> Result<Trajectory<N, M>, SimError>
 where
     P: Plant<N, M> + ?Sized,
@@ -319,21 +339,28 @@ where
             plant.dt()
         )));
     }
+    closed_loop.validate().map_err(SimError::Settings)?;
     let dt = plant.dt();
     let rows_hint = 8 * n_obs.max(1);
     let mut qp = plant_qp(plant, rows_hint, 2);
     qp.reset_warm_start();
+    let mut probe = plant_qp(plant, rows_hint, 2);
     let mut sensed = vec![false; n_obs];
     let mut active: Vec<usize> = Vec::with_capacity(n_obs);
     let mut state = spec.start;
     let steps_total = (spec.t_f / dt).round() as usize;
     let mut steps = Vec::with_capacity(steps_total + 1);
     let mut min_clearance = f64::INFINITY;
+    for o in obstacles {
+        min_clearance = min_clearance.min(plant.clearance(o, &state, 0.0));
+    }
     let mut arrival_time = None;
     let mut infeasible_at = None;
     let mut blocking = Vec::new();
+    let mut sampled_shortfalls = 0;
     // Start of the current stretch below the stall speed.
     let mut slow_since: Option<f64> = None;
+    let mut standstill = Standstill::default();
     let mut t_end = 0.0;
     for k in 0..=steps_total {
         let t = k as f64 * dt;
@@ -341,30 +368,20 @@ where
         if !state.iter().all(|v| v.is_finite()) {
             return Err(SimError::NonFinite(t));
         }
-        for o in obstacles {
-            min_clearance = min_clearance.min(plant.clearance(o, &state, t));
-        }
         let distance = plant.goal_distance(&spec.goal, &state);
-        if arrival_time.is_none() && distance.is_some_and(|d| d <= spec.arrival_radius) {
+        let arrived_now = distance.is_some_and(|d| d <= spec.arrival_radius);
+        if arrival_time.is_none() && arrived_now {
             arrival_time = Some(t);
         }
-        match speed(&state) {
-            Some(v) if v.abs() < stall.speed => {
+        let v = speed(&state);
+        match v {
+            Some(v) if v.abs() < closed_loop.stall.speed => {
                 slow_since.get_or_insert(t);
             }
             _ => slow_since = None,
         }
         if k == steps_total {
-            steps.push(Step {
-                t,
-                state,
-                control: None,
-                active: active.clone(),
-                binding: Vec::new(),
-                learned_h: None,
-                relaxed: false,
-                relaxed_on_conflict: false,
-            });
+            steps.push(Step::without_control(t, state, active.clone()));
             break;
         }
         sensing.sense(&state, t, obstacles, &mut sensed);
@@ -379,17 +396,48 @@ where
             obstacles,
             active: &active,
         };
-        build_qp(plant, &mut qp, &state, t, &spec.goal, scene, learned).map_err(|e| {
-            SimError::Control {
-                t,
-                source: e.into(),
-            }
-        })?;
+        let control_error = |t: f64| move |e: ControlError| SimError::Control { t, source: e };
+        standstill.update(closed_loop.deadlock, v, t);
+        let escaping = build_qp_escaping(
+            plant,
+            &mut qp,
+            &state,
+            t,
+            &spec.goal,
+            scene,
+            learned,
+            standstill.escape.as_ref(),
+        )
+        .map_err(|e| control_error(t)(e.into()))?;
+        if !escaping {
+            standstill.escape = None;
+        }
         let outcome = qp
-            .solve()
-            .map_err(|source| SimError::Control { t, source })?;
+            .solve_relaxing(closed_loop.relax_on_conflict)
+            .map_err(control_error(t))?;
         match outcome {
             QpOutcome::Feasible { u } => {
+                let step = StepInput {
+                    state: &state,
+                    t,
+                    dt,
+                    goal: &spec.goal,
+                    scene,
+                    learned,
+                    escape: standstill.escape.as_ref(),
+                    points: closed_loop.clearance_points,
+                };
+                let (u, margin, points) = match closed_loop.sampled_data {
+                    Some(sd) => {
+                        let relax = closed_loop.relax_on_conflict;
+                        let c =
+                            sampled_data_control(plant, &mut qp, &mut probe, &step, u, sd, relax)
+                                .map_err(control_error(t))?;
+                        sampled_shortfalls += usize::from(!c.met);
+                        (c.u, c.margin, c.points)
+                    }
+                    None => (u, 0.0, step_points(plant, &step, &u)),
+                };
                 steps.push(Step {
                     t,
                     state,
@@ -399,30 +447,44 @@ where
                     learned_h: qp.min_learned_h(),
                     relaxed: qp.min_learned_h().is_some_and(|h| h < 0.0),
                     relaxed_on_conflict: qp.relaxed_on_conflict(),
+                    margin,
+                    escaping,
                 });
-                state = plant.system().step(&state, &u, t, dt);
+                if let Some(rule) = closed_loop.deadlock {
+                    let held = v.is_some_and(|v| v.abs() < rule.speed)
+                        && !arrived_now
+                        && qp.objective_unmet(&u, 1e-6)
+                        && qp.binding().next().is_some();
+                    standstill.detect(rule, held, t, &qp);
+                }
+                for (j, x) in points.iter().enumerate() {
+                    let tj = t + dt * (j + 1) as f64 / points.len() as f64;
+                    for o in obstacles {
+                        min_clearance = min_clearance.min(plant.clearance(o, x, tj));
+                    }
+                }
+                state = *points.last().unwrap_or(&state);
             }
             QpOutcome::Infeasible => {
                 blocking = qp.blocking();
-                steps.push(Step {
-                    t,
-                    state,
-                    control: None,
-                    active: active.clone(),
-                    binding: Vec::new(),
-                    learned_h: qp.min_learned_h(),
-                    relaxed: false,
-                    relaxed_on_conflict: qp.relaxed_on_conflict(),
-                });
+                let mut s = Step::without_control(t, state, active.clone());
+                s.learned_h = qp.min_learned_h();
+                s.relaxed_on_conflict = qp.relaxed_on_conflict();
+                s.escaping = escaping;
+                steps.push(s);
                 infeasible_at = Some(t);
                 break;
             }
         }
     }
     // Stalled: the run ends in a stretch below the stall speed at least
-    // `stall.duration` long (an infeasible run ends as infeasible).
-    let stalled_at = slow_since
-        .filter(|since| infeasible_at.is_none() && t_end - since >= stall.duration - 1e-9);
+    // `stall.duration` long, without having arrived (an infeasible run ends
+    // as infeasible, an arrived one as arrived).
+    let stalled_at = slow_since.filter(|since| {
+        infeasible_at.is_none()
+            && arrival_time.is_none()
+            && t_end - since >= closed_loop.stall.duration - 1e-9
+    });
     let final_distance = steps
         .last()
         .and_then(|s| plant.goal_distance(&spec.goal, &s.state))
@@ -436,7 +498,271 @@ where
         final_distance,
         sensed,
         stalled_at,
+        sampled_shortfalls,
     })
+}
+
+/// The standstill rule's state (`docs/method.md`, section 4.1): since when
+/// the system has been held at rest, and the escape under way.
+#[derive(Debug)]
+struct Standstill<const M: usize> {
+    held_since: Option<f64>,
+    escape: Option<Escape<M>>,
+}
+
+impl<const M: usize> Default for Standstill<M> {
+    fn default() -> Self {
+        Self {
+            held_since: None,
+            escape: None,
+        }
+    }
+}
+
+impl<const M: usize> Standstill<M> {
+    /// Before the step at `t` (speed `v`): marks the escape released once
+    /// the system moves again, and ends it after `max_escape`.
+    fn update(&mut self, rule: Option<DeadlockRule>, v: Option<f64>, t: f64) {
+        if let (Some(e), Some(rule)) = (&mut self.escape, rule) {
+            e.released = v.is_some_and(|v| v.abs() >= 10.0 * rule.speed);
+            if t - e.since > rule.max_escape {
+                self.escape = None;
+            }
+        }
+    }
+
+    /// After the step's solve: `held` says whether the system is at rest,
+    /// held by a binding row, away from the goal; held for `rule.duration`
+    /// starts an escape along the rows that bind in `qp`.
+    fn detect(&mut self, rule: DeadlockRule, held: bool, t: f64, qp: &CbfQp<M>) {
+        if self.escape.is_some() {
+            return;
+        }
+        if !held {
+            self.held_since = None;
+        } else if t - *self.held_since.get_or_insert(t) >= rule.duration - 1e-9 {
+            self.escape = Some(Escape {
+                since: t,
+                blocking: binding_directions(qp),
+                released: false,
+            });
+            self.held_since = None;
+        }
+    }
+}
+
+/// One step of the loop as the sampled-data check sees it.
+struct StepInput<'a, 's, G, O, F, const N: usize, const M: usize> {
+    state: &'a [f64; N],
+    t: f64,
+    dt: f64,
+    goal: &'a G,
+    scene: Scene<'s, O>,
+    learned: &'a [Option<&'a Learned<F>>],
+    escape: Option<&'a Escape<M>>,
+    points: usize,
+}
+
+/// The control the sampled-data check settled on.
+struct Checked<const N: usize, const M: usize> {
+    u: [f64; M],
+    /// Largest margin applied (0: the QP's own control passed).
+    margin: f64,
+    /// The states at the step's measuring points, the end state last.
+    points: Vec<[f64; N]>,
+    /// Every check passed (otherwise the last feasible control is kept).
+    met: bool,
+}
+
+/// The states at `points` equal parts of the step with `u` held, the last
+/// one the system's own step over the whole of `dt` (the state the loop moves to).
+fn step_points<P, G, O, F, const N: usize, const M: usize>(
+    plant: &P,
+    s: &StepInput<'_, '_, G, O, F, N, M>,
+    u: &[f64; M],
+) -> Vec<[f64; N]>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    let h = s.dt / s.points as f64;
+    let mut out = Vec::with_capacity(s.points);
+    let mut x = *s.state;
+    for j in 1..s.points {
+        x = plant.system().step(&x, u, s.t + (j - 1) as f64 * h, h);
+        out.push(x);
+    }
+    out.push(plant.system().step(s.state, u, s.t, s.dt));
+    out
+}
+
+/// `a` of every hard row binding at the last optimum.
+fn binding_directions<const M: usize>(qp: &CbfQp<M>) -> Vec<[f64; M]> {
+    let tags: Vec<RowTag> = qp.binding().collect();
+    qp.rows()
+        .iter()
+        .filter(|r| tags.contains(&r.tag))
+        .map(|r| r.row.a)
+        .collect()
+}
+
+/// The sampled-data check of one step (`docs/method.md`, section 2.1).
+///
+/// With `u` held, every `psi_j` of every barrier row's chain must stay `>= 0`
+/// at the next state (or not fall further where it already is below 0), and
+/// each active obstacle's clearance
+/// must stay `>= 0` at every measuring point of the step, less the sag a
+/// smooth clearance can have between two points (`max(0, -c'') h^2 / 8`,
+/// with `c''` from second differences). A row that fails gets a margin
+/// (`a . u + c >= nu`): the shortfall scaled by how much a margin moves the
+/// failing quantity over one step (`k! / dt^k` for `psi_{m-k}`), doubled on
+/// every further failure, until the check passes, the QP turns infeasible
+/// (the last feasible control is kept) or `max_tries` runs out.
+fn sampled_data_control<P, const N: usize, const M: usize>(
+    plant: &P,
+    qp: &mut CbfQp<M>,
+    probe: &mut CbfQp<M>,
+    s: &StepInput<'_, '_, P::Goal, P::Obstacle, P::Features, N, M>,
+    u0: [f64; M],
+    sd: SampledData,
+    relax: bool,
+) -> Result<Checked<N, M>, ControlError>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    let mut margins = vec![0.0; qp.rows().len()];
+    let mut u = u0;
+    // The margins of the last control the QP accepted.
+    let mut accepted = margins.clone();
+    for _ in 0..sd.max_tries {
+        let points = step_points(plant, s, &u);
+        let shortfalls = shortfalls(plant, qp, probe, s, &points)?;
+        if shortfalls.iter().all(|d| *d <= 0.0) {
+            let margin = accepted.iter().copied().fold(0.0, f64::max);
+            return Ok(Checked {
+                u,
+                margin,
+                points,
+                met: true,
+            });
+        }
+        for (m, d) in margins.iter_mut().zip(&shortfalls) {
+            if *d > 0.0 {
+                *m = (2.0 * *m).max(*d);
+            }
+        }
+        match solve_with_margins(plant, qp, s, &margins, relax)? {
+            QpOutcome::Feasible { u: v } => {
+                u = v;
+                accepted.clone_from(&margins);
+            }
+            QpOutcome::Infeasible => break,
+        }
+    }
+    // The check could not be met: keep the last control the QP accepted
+    // (solved again, so that the QP's state is that solve's).
+    let u = match solve_with_margins(plant, qp, s, &accepted, relax)? {
+        QpOutcome::Feasible { u } => u,
+        QpOutcome::Infeasible => u0,
+    };
+    let margin = accepted.iter().copied().fold(0.0, f64::max);
+    Ok(Checked {
+        u,
+        margin,
+        points: step_points(plant, s, &u),
+        met: false,
+    })
+}
+
+/// Rebuilds the step's QP with `margins[i]` on hard row `i` and solves it.
+fn solve_with_margins<P, const N: usize, const M: usize>(
+    plant: &P,
+    qp: &mut CbfQp<M>,
+    s: &StepInput<'_, '_, P::Goal, P::Obstacle, P::Features, N, M>,
+    margins: &[f64],
+    relax: bool,
+) -> Result<QpOutcome<M>, ControlError>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    build_qp_escaping(
+        plant, qp, s.state, s.t, s.goal, s.scene, s.learned, s.escape,
+    )?;
+    for (i, m) in margins.iter().enumerate() {
+        if *m > 0.0 {
+            qp.tighten(i, *m);
+        }
+    }
+    qp.solve_relaxing(relax)
+}
+
+/// For each hard row of `qp`, the margin the check asks of it when the step
+/// passes through `points` (0 or less: none); see [`sampled_data_control`].
+fn shortfalls<P, const N: usize, const M: usize>(
+    plant: &P,
+    qp: &CbfQp<M>,
+    probe: &mut CbfQp<M>,
+    s: &StepInput<'_, '_, P::Goal, P::Obstacle, P::Features, N, M>,
+    points: &[[f64; N]],
+) -> Result<Vec<f64>, ControlError>
+where
+    P: Plant<N, M> + ?Sized,
+{
+    let rows = qp.rows();
+    let mut need = vec![0.0_f64; rows.len()];
+    let next = points.last().unwrap_or(s.state);
+    let t_next = s.t + s.dt;
+    // The barrier rows at the next state, in the same order as `qp`'s own
+    // (state rows, then each active obstacle's rows, learned rows after them).
+    push_hard_rows(plant, probe, next, t_next, s.scene)?;
+    for (k, (now, later)) in rows.iter().zip(probe.rows()).enumerate() {
+        let (Some(c_now), Some(c_next)) = (now.chain, later.chain) else {
+            continue;
+        };
+        if now.tag != later.tag || c_now.degree != c_next.degree {
+            continue;
+        }
+        let m = c_now.degree;
+        for j in 0..m {
+            let floor = c_now.psi[j].min(0.0);
+            let short = floor - c_next.psi[j];
+            if short > 0.0 {
+                need[k] = need[k].max(short * lift(m - j, s.dt));
+            }
+        }
+    }
+    // The clearance between samples, per active obstacle.
+    let h = s.dt / points.len() as f64;
+    for (i, o) in s.scene.active() {
+        let mut c = Vec::with_capacity(points.len() + 1);
+        c.push(plant.clearance(o, s.state, s.t));
+        for (j, x) in points.iter().enumerate() {
+            c.push(plant.clearance(o, x, s.t + h * (j + 1) as f64));
+        }
+        let curvature = c
+            .windows(3)
+            .map(|w| -(w[2] - 2.0 * w[1] + w[0]) / (h * h))
+            .fold(0.0, f64::max);
+        let lowest = c[1..].iter().copied().fold(f64::INFINITY, f64::min);
+        let short = c[0].min(0.0) - (lowest - curvature * h * h / 8.0);
+        if short > 0.0 {
+            for (k, r) in rows.iter().enumerate() {
+                if r.owner == Some(i)
+                    && let Some(chain) = r.chain
+                {
+                    need[k] = need[k].max(short * lift(chain.degree, s.dt));
+                }
+            }
+        }
+    }
+    Ok(need)
+}
+
+/// How much a margin `nu` on a row of relative degree `k` below the
+/// quantity moves it over one step, inverted: `k! / dt^k` (a margin raises
+/// `psi_{m-1}` by about `nu dt`, `psi_{m-2}` by `nu dt^2 / 2`, ...).
+fn lift(k: usize, dt: f64) -> f64 {
+    let factorial: f64 = (1..=k).map(|i| i as f64).product();
+    factorial / dt.powi(k as i32)
 }
 
 /// The trajectory as CSV: `t`, the state names, the control names, `status`

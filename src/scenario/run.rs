@@ -2,6 +2,7 @@
 //! for every system: a run as columns, the options, the events of long work.
 
 use super::*;
+use crate::core::closed_loop::{ClosedLoop, ControllerKind};
 
 /// One closed-loop run, as columns.
 #[derive(Clone, Debug)]
@@ -79,6 +80,33 @@ pub struct SimOptions {
     pub detour_clearance: Option<f64>,
     /// Run every test case of the scenario (`--all-destinations`).
     pub all_cases: bool,
+    /// The closed-loop controller (`--controller`; default: the scenario's
+    /// `[closed_loop] controller`).
+    pub controller: Option<ControllerKind>,
+}
+
+/// The `[closed_loop]` table of a scenario file (the robot's adds
+/// `detour_clearance`): which closed-loop controller runs it
+/// (`docs/method.md`, sections 2.1 and 4.1). Labels never depend on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClosedLoopTable {
+    /// `"default"` (sampled-data check, deadlock escape, learned rows relaxed
+    /// on conflict) or `"paper"` (the paper's loop exactly).
+    #[serde(default)]
+    pub controller: ControllerKind,
+}
+
+impl ClosedLoopTable {
+    /// The controller of this table unless `opts` names one.
+    pub fn kind(&self, opts: &SimOptions) -> ControllerKind {
+        opts.controller.unwrap_or(self.controller)
+    }
+
+    /// The closed loop of [`Self::kind`].
+    pub fn closed_loop(&self, opts: &SimOptions) -> ClosedLoop {
+        ClosedLoop::new(self.kind(opts))
+    }
 }
 
 /// What [`SystemScenario::simulate_to`] ran and printed.
@@ -182,6 +210,9 @@ pub struct MonteCarloOptions {
     pub grid_samples: usize,
     /// No messages (the grid) on the log.
     pub quiet: bool,
+    /// The closed-loop controller of every compared controller (default:
+    /// the scenario's `[closed_loop] controller`).
+    pub controller: Option<ControllerKind>,
 }
 
 impl Default for MonteCarloOptions {
@@ -196,6 +227,7 @@ impl Default for MonteCarloOptions {
             braking_gain: 1.0,
             grid_samples: 10_000,
             quiet: false,
+            controller: None,
         }
     }
 }

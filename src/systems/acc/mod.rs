@@ -8,11 +8,11 @@ use feasible::core::composed::ComposedPlant;
 use feasible::core::controller::{CbfQpSettings, InputBounds};
 use feasible::core::learned::FeatureMap;
 use feasible::core::plant::Learned;
-use feasible::core::simulate::{AllActive, RunSpec, SimError, StallRule, Trajectory, simulate};
+use feasible::core::simulate::{AllActive, ClosedLoop, RunSpec, SimError, Trajectory, simulate};
 use feasible::core::system::{ControlAffine, Scalar};
 use feasible::learn::LearnSettings;
 use feasible::learn::problem::BoxLearning;
-use feasible::scenario::{Fields, ScenarioError, checker};
+use feasible::scenario::{ClosedLoopTable, Fields, ScenarioError, checker};
 use feasible::systems::parse_toml;
 use serde::{Deserialize, Serialize};
 
@@ -45,6 +45,9 @@ pub struct AccScenario {
     pub gap: [f64; 2],
     pub generalization_gap: [f64; 2],
     pub learning: Option<LearnSettings>,
+    /// Which closed-loop controller runs it (`[closed_loop] controller`).
+    #[serde(default)]
+    pub closed_loop: ClosedLoopTable,
 }
 
 impl AccScenario {
@@ -137,7 +140,7 @@ impl AccScenario {
             &[learned],
             &mut AllActive,
             &|_| None,
-            StallRule::default(),
+            &ClosedLoop::new(self.closed_loop.controller),
         )
     }
 

@@ -5,6 +5,7 @@
 //! (`examples/acc.rs` compiles it outside the crate). The registry row's
 //! `paper` field is [`EXPERIMENTS`].
 
+use feasible::core::closed_loop::ControllerKind;
 use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Outcome;
@@ -71,7 +72,9 @@ pub struct AccFacts {
 fn run_acc(ctx: &PaperContext<'_>, figures: &mut Vec<Figure>) -> Result<AccFacts, ReportError> {
     let (opts, folder) = (ctx.options, ctx.folder);
     let (text, name) = scenario_text("acc", "acc")?;
-    let s = AccScenario::from_toml(&text, &name)?;
+    // The paper's claims are judged with the paper's closed loop.
+    let mut s = AccScenario::from_toml(&text, &name)?;
+    s.closed_loop.controller = ControllerKind::Paper;
     let problem = s.learning()?;
     let run = |learned: Option<&Learned<AccFeatures>>| s.run(&problem, learned);
     let plain = run(None)?;

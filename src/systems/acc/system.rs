@@ -208,7 +208,9 @@ impl SystemScenario for AccScenario {
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
         let model = model.map(|m| self.acc_model(m)).transpose()?;
         no_run_options(self, opts)?;
-        let (traj, summary) = acc_run(self, model)?;
+        let mut s = self.clone();
+        s.closed_loop.controller = s.closed_loop.kind(opts);
+        let (traj, summary) = acc_run(&s, model)?;
         Ok(self.record_of(&traj, summary))
     }
     fn run_figure(&self, run: &RunRecord, learned: bool) -> Result<Option<String>, AppError> {

@@ -4,6 +4,7 @@
 //! then the plain CBF-QP and each learned constraint in closed loop. The
 //! registry row's `paper` field is [`EXPERIMENTS`].
 
+use crate::core::closed_loop::ControllerKind;
 use std::fmt::Write as _;
 
 use serde::Serialize;
@@ -118,7 +119,9 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
     let mut figures = Vec::new();
     // Fig. 8: overtaking, trained with the paper's features and with the
     // scenario's own (the default), then plain and with each learned constraint.
-    let driving = DrivingScenario::load("overtaking")?;
+    // The paper's claims are judged with the paper's closed loop.
+    let mut driving = DrivingScenario::load("overtaking")?;
+    driving.closed_loop.controller = ControllerKind::Paper;
     let drive_default_features = driving.training.features;
     ctx.stage("Fig. 8 (overtaking: training, the paper's features)");
     let drive_paper = run_driving_study(&driving_with(&driving, CarFeatures::Relative)?, ctx)?;

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::plant::Learned;
 use crate::core::simulate::{
-    AllActive, RunSpec, SimError, StallRule, Step, Trajectory, simulate, trajectory_csv,
+    AllActive, ClosedLoop, RunSpec, SimError, Step, Trajectory, simulate, trajectory_csv,
 };
 use crate::io::{create_dir, write_atomic};
 use crate::plot::{Car, PlotError, RoadSnapshot, Series, TimeFigure, TimePanel};
@@ -124,7 +124,7 @@ pub fn simulate_overtaking(
         &[learned.as_ref()],
         &mut AllActive,
         &|_| None,
-        StallRule::default(),
+        &ClosedLoop::new(scenario.closed_loop.controller),
     )?;
     let report = report_of(scenario, &traj, surfaces.is_some());
     Ok((traj, report))
@@ -185,25 +185,37 @@ pub fn run_overtaking(
     out_dir: &Path,
 ) -> Result<OvertakingReport, CarRunError> {
     let (traj, report) = simulate_overtaking(scenario, surfaces)?;
+    write_overtaking(scenario, &traj, surfaces.is_some(), out_dir)?;
+    Ok(report)
+}
+
+/// Writes [`OVERTAKING_FILES`] of the run `traj` (with learned rows when
+/// `learned`) to `out_dir`.
+pub fn write_overtaking(
+    scenario: &DrivingScenario,
+    traj: &Trajectory<4, 2>,
+    learned: bool,
+    out_dir: &Path,
+) -> Result<(), CarRunError> {
     create_dir(out_dir)?;
     let [csv_file, snapshots_file, controls_file] = OVERTAKING_FILES;
     write_atomic(
         &out_dir.join(csv_file),
-        overtaking_csv(scenario, &traj).as_bytes(),
+        overtaking_csv(scenario, traj).as_bytes(),
     )?;
-    let title = match surfaces {
-        Some(_) => format!(
+    let title = match learned {
+        true => format!(
             "{} (learned feasibility constraint, {} features)",
             scenario.name,
             scenario.training.features.key()
         ),
-        None => format!("{} (plain CBF-QP)", scenario.name),
+        false => format!("{} (plain CBF-QP)", scenario.name),
     };
-    let svg = snapshots_svg(scenario, &traj, &title)?;
+    let svg = snapshots_svg(scenario, traj, &title)?;
     write_atomic(&out_dir.join(snapshots_file), svg.as_bytes())?;
-    let svg = controls_svg(scenario, &traj, &title)?;
+    let svg = controls_svg(scenario, traj, &title)?;
     write_atomic(&out_dir.join(controls_file), svg.as_bytes())?;
-    Ok(report)
+    Ok(())
 }
 
 /// Errors of an overtaking run with its files.

@@ -270,6 +270,9 @@ pub struct DrivingScenario {
     pub lane_change: LaneChange,
     /// Learning.
     pub training: DrivingTraining,
+    /// Which closed-loop controller runs it (`[closed_loop] controller`).
+    #[serde(default)]
+    pub closed_loop: crate::scenario::ClosedLoopTable,
     /// Where it was loaded from.
     #[serde(skip)]
     pub source_name: String,

@@ -7,14 +7,14 @@ use crate::learn::feedback::{LearnSettings, Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
 use crate::learn::problem::{LearningProblem, Region};
 use crate::scenario::{
-    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
-    features_of, first_qps_of, label_values, no_run_options, pretty_json, rows_of, sample_values,
-    typed_model, write_file,
+    AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SimulateReport, SystemScenario,
+    TrainedModel, features_of, first_qps_of, label_values, no_run_options, pretty_json, rows_of,
+    sample_values, typed_model, write_file,
 };
 use crate::scenario::{Implied, SystemEntry};
 use crate::systems::car::features::CarFeatures;
 use crate::systems::car::learning::{CarLearning, CarType, car_model_file, load_car_model};
-use crate::systems::car::run::{overtaking_csv, run_overtaking, simulate_overtaking};
+use crate::systems::car::run::{overtaking_csv, simulate_overtaking, write_overtaking};
 use crate::systems::car::scenario::DrivingScenario;
 use crate::systems::model_file_features;
 use crate::systems::unicycle::Unicycle;
@@ -152,30 +152,41 @@ impl SystemScenario for DrivingScenario {
         )?)
     }
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
+        Ok(self.simulate_to(model, opts, None)?.runs.remove(0).1)
+    }
+    /// One run, its files (the overtaking figures and `summary.json`) written
+    /// from that same run.
+    fn simulate_to(
+        &self,
+        model: Option<&Model>,
+        opts: &SimOptions,
+        out: Option<&Path>,
+    ) -> Result<SimulateReport, AppError> {
         let model = model.map(|m| self.car_model(m)).transpose()?;
         no_run_options(self, opts)?;
+        if let Some(out) = out {
+            crate::io::check_output_dir(out)?;
+        }
         let surfaces = model.map(Model::hypersurfaces);
-        let s = &car_with_model(self, model);
-        let (traj, report) = simulate_overtaking(s, surfaces.as_deref())?;
-        Ok(RunRecord::of(
+        let mut s = car_with_model(self, model);
+        s.closed_loop.controller = s.closed_loop.kind(opts);
+        let (traj, report) = simulate_overtaking(&s, surfaces.as_deref())?;
+        if let Some(out) = out {
+            write_overtaking(&s, &traj, surfaces.is_some(), out)
+                .map_err(|e| AppError::Run(e.into()))?;
+            write_file(out, "summary.json", pretty_json(&report)?.as_bytes())?;
+        }
+        let run = RunRecord::of(
             &Unicycle,
             &traj,
             report.summary(),
-            overtaking_csv(s, &traj),
-        ))
-    }
-    fn write_run(
-        &self,
-        model: Option<&Model>,
-        _run: &RunRecord,
-        out: &Path,
-    ) -> Result<(), AppError> {
-        // The overtaking run writes its own files (trajectory, figures).
-        let surfaces = model.map(Model::hypersurfaces);
-        let car = car_with_model(self, model);
-        let report =
-            run_overtaking(&car, surfaces.as_deref(), out).map_err(|e| AppError::Run(e.into()))?;
-        write_file(out, "summary.json", pretty_json(&report)?.as_bytes())
+            overtaking_csv(&s, &traj),
+        );
+        Ok(SimulateReport {
+            warnings: Vec::new(),
+            lines: vec![run.summary.clone()],
+            runs: vec![(String::new(), run)],
+        })
     }
     fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
         let problem = CarLearning::new(&car_with_model(self, None));

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
-use crate::core::simulate::{AllActive, RunSpec, StallRule, simulate, trajectory_csv};
+use crate::core::simulate::{AllActive, ClosedLoop, RunSpec, simulate, trajectory_csv};
 use crate::learn::LearnSettings;
 use crate::learn::feedback::{Progress, train};
 use crate::learn::metrics::{Evaluation, evaluate_with};
@@ -74,7 +74,11 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
     ) -> Result<Evaluation, AppError>;
     /// The closed loop from the start, with the rows of `surfaces` at every
     /// obstacle of the trained type.
-    fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError>;
+    fn simulate(
+        &self,
+        surfaces: Option<&[Hypersurface]>,
+        closed_loop: &ClosedLoop,
+    ) -> Result<RunRecord, AppError>;
     /// `n` states of `region` from `seed` (rows of the states).
     fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError>;
     /// [`crate::scenario::first_qps_of`] on the learning problem.
@@ -178,7 +182,11 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         )?)
     }
 
-    fn simulate(&self, surfaces: Option<&[Hypersurface]>) -> Result<RunRecord, AppError> {
+    fn simulate(
+        &self,
+        surfaces: Option<&[Hypersurface]>,
+        closed_loop: &ClosedLoop,
+    ) -> Result<RunRecord, AppError> {
         let learned = match surfaces {
             Some(s) => Some(Learned {
                 features: self.training_or_err()?.problem.features.clone(),
@@ -206,7 +214,7 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
             &per_obstacle,
             &mut AllActive,
             &speed,
-            StallRule::default(),
+            closed_loop,
         )?;
         let csv = trajectory_csv(&self.plant.system, &traj, &[], &|_| Vec::new());
         let summary = self.summary_line(&traj);

@@ -197,6 +197,9 @@ pub struct SystemSpec {
     /// Sampling and features of the learned constraint.
     #[serde(default)]
     pub training: Option<TrainingSpec>,
+    /// Which closed-loop controller runs it (`[closed_loop] controller`).
+    #[serde(default)]
+    pub closed_loop: crate::scenario::ClosedLoopTable,
     /// Feedback-training settings (default: the method's).
     #[serde(default)]
     pub learning: Option<LearnSettings>,

@@ -152,7 +152,10 @@ impl SystemScenario for ExprScenario {
         let surfaces = model
             .map(|m| self.model(m).map(|f| f.hypersurfaces()))
             .transpose()?;
-        self.ops.simulate(surfaces.as_deref())
+        self.ops.simulate(
+            surfaces.as_deref(),
+            &self.spec.closed_loop.closed_loop(opts),
+        )
     }
     fn run_figure(&self, run: &RunRecord, learned: bool) -> Result<Option<String>, AppError> {
         self.ops.run_svg(run, learned).map(Some)

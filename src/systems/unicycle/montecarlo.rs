@@ -29,7 +29,7 @@
 //! `simulate` runs, so each key reaches them as it reaches `simulate`:
 //! - `dt`, `t_f`, `arrival_radius`, `sensor` (seeded per episode): the run of
 //!   each episode, as in `simulate`;
-//! - `limits`, `gains`, `[closed_loop]` (`detour_clearance`): every
+//! - `limits`, `gains`, `[closed_loop]` (`controller`, `detour_clearance`): every
 //!   controller (the tuned-gains baseline replaces `p1`, `p2` by its grid's,
 //!   the braking baseline adds its row); `limits` also bound the start speed;
 //! - `types`: the obstacles placed on the random maps;

@@ -7,14 +7,18 @@
 //! CLFs, which the deltas can always meet.
 //!
 //! One option changes the heading CLF only: the detour tie-break
-//! ([`ControllerSettings::detour_clearance`], [`detour_heading`]), off by
-//! default and in the shipped scenarios; labels never use it.
+//! ([`ControllerSettings::detour_clearance`], [`detour_heading`]), off in
+//! these settings' default and in labels, on (at `v_max / u1_max`) in the
+//! default closed loop of a scenario ([`crate::systems::unicycle::Scenario::detour_clearance`]).
+//! The same heading target is the robot's escape from a standstill
+//! (`docs/method.md`, section 4.1).
 
 use crate::core::barrier::{Row, wrap_angle};
 use crate::core::clf::ClfRow;
+use crate::core::closed_loop::Escape;
 use crate::core::controller::{CbfQp, CbfQpSettings, InputBounds, RowError, RowTag};
 use crate::core::learned::Hypersurface;
-use crate::core::plant::{Plant, Scene};
+use crate::core::plant::{Plant, Scene, slide_escape};
 use crate::systems::unicycle::dynamics::{RobotState, Unicycle};
 use crate::systems::unicycle::features::{RobotFeatures, learned_rows};
 use crate::systems::unicycle::obstacle::RobotObstacle;
@@ -139,6 +143,26 @@ struct SettledBound {
 }
 
 impl RobotPlant {
+    /// The two CLF rows toward `goal`, the heading aimed at `heading` when given.
+    fn push_clfs(&self, goal: &[f64; 2], x: &[f64; 4], heading: Option<f64>, qp: &mut CbfQp<2>) {
+        let (lim, g) = (self.settings.limits, self.settings.gains);
+        let clf = ClfRows::toward(x, *goal, lim.v_max, g.slow_radius, g.clf_eps);
+        let e = match heading {
+            Some(target) => wrap_angle(x[2] - target),
+            None => clf.heading_error,
+        };
+        let ev = clf.speed_error;
+        // V = e²: 2 e u1 + eps e² <= delta1; V = ev²: 2 ev u2 + eps ev² <= delta2.
+        qp.push_clf(ClfRow {
+            a: [2.0 * e, 0.0],
+            c: clf.eps * e * e,
+        });
+        qp.push_clf(ClfRow {
+            a: [0.0, 2.0 * ev],
+            c: clf.eps * ev * ev,
+        });
+    }
+
     /// The plant with `settings` and step `dt`.
     pub fn new(settings: ControllerSettings, dt: f64) -> Self {
         let lim = settings.limits;
@@ -245,30 +269,35 @@ impl Plant<4, 2> for RobotPlant {
         scene: Scene<'_, RobotObstacle>,
         qp: &mut CbfQp<2>,
     ) -> Result<(), RowError> {
-        let (lim, g) = (self.settings.limits, self.settings.gains);
-        let clf = ClfRows::toward(x, *goal, lim.v_max, g.slow_radius, g.clf_eps);
-        let detour = self.settings.detour_clearance.and_then(|w| {
-            let disks: Vec<ActiveDisk> = scene
-                .active()
-                .flat_map(|(_, o)| o.disks.iter().copied())
-                .collect();
-            detour_heading(x, *goal, &disks, w)
-        });
-        let e = match detour {
-            Some(target) => wrap_angle(x[2] - target),
-            None => clf.heading_error,
-        };
-        let ev = clf.speed_error;
-        // V = e²: 2 e u1 + eps e² <= delta1; V = ev²: 2 ev u2 + eps ev² <= delta2.
-        qp.push_clf(ClfRow {
-            a: [2.0 * e, 0.0],
-            c: clf.eps * e * e,
-        });
-        qp.push_clf(ClfRow {
-            a: [0.0, 2.0 * ev],
-            c: clf.eps * ev * ev,
-        });
+        let detour = self
+            .settings
+            .detour_clearance
+            .and_then(|w| detour_heading(x, *goal, &active_disks(scene), w));
+        self.push_clfs(goal, x, detour, qp);
         Ok(())
+    }
+    /// At rest in front of a disk the disk row does not see the turn rate,
+    /// so the generic slide turns in place while the heading CLF turns back.
+    /// The escape aims the heading CLF at the edge of the disks' shadow
+    /// ([`detour_heading`] at any clearance) while a disk hides the
+    /// destination; a standstill no disk explains (a learned row alone)
+    /// gets the generic slide.
+    fn escape_objective(
+        &self,
+        goal: &[f64; 2],
+        x: &[f64; 4],
+        t: f64,
+        scene: Scene<'_, RobotObstacle>,
+        escape: &Escape<2>,
+        qp: &mut CbfQp<2>,
+    ) -> Result<bool, RowError> {
+        match detour_heading(x, *goal, &active_disks(scene), f64::INFINITY) {
+            Some(target) => {
+                self.push_clfs(goal, x, Some(target), qp);
+                Ok(true)
+            }
+            None => slide_escape(self, goal, x, t, scene, escape, qp),
+        }
     }
     fn learned_rows(
         &self,
@@ -323,6 +352,14 @@ impl Plant<4, 2> for RobotPlant {
     fn goal_distance(&self, goal: &[f64; 2], x: &[f64; 4]) -> Option<f64> {
         Some((x[0] - goal[0]).hypot(x[1] - goal[1]))
     }
+}
+
+/// Every disk of the scene's active obstacles.
+fn active_disks(scene: Scene<'_, RobotObstacle>) -> Vec<ActiveDisk> {
+    scene
+        .active()
+        .flat_map(|(_, o)| o.disks.iter().copied())
+        .collect()
 }
 
 /// The heading target the detour tie-break would choose at `x` (for figures

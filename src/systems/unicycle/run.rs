@@ -6,7 +6,7 @@
 use crate::core::learned::Hypersurface;
 use crate::core::plant::Learned;
 use crate::core::simulate::{
-    RunSpec as CoreRunSpec, SimError, StallRule, Trajectory, simulate as core_simulate,
+    ClosedLoop, RunSpec as CoreRunSpec, SimError, Trajectory, simulate as core_simulate,
     trajectory_csv as core_csv,
 };
 use crate::systems::unicycle::dynamics::{RobotState, Unicycle};
@@ -15,9 +15,12 @@ use crate::systems::unicycle::plant::{ControllerSettings, RobotPlant};
 use crate::systems::unicycle::scenario::Scenario;
 use crate::systems::unicycle::sensor::SectorSensor;
 
-/// A collision is a clearance below this (m): rounding in the exact step
-/// leaves clearances of about -1e-15 on a boundary the robot rides.
-pub const COLLISION_TOLERANCE: f64 = 1e-9;
+/// A collision is a clearance below minus this (m): none is tolerated. The
+/// clearance is measured at every eighth of a step (the end of the step
+/// included, [`crate::core::closed_loop::ClosedLoop::clearance_points`]), so
+/// a run that cuts into a disk between samples counts too
+/// (`docs/method.md`, section 2.1).
+pub const COLLISION_TOLERANCE: f64 = 0.0;
 
 /// A learned hypersurface set attached to an obstacle type (by index in `Scenario::types`).
 #[derive(Clone, Debug, PartialEq)]
@@ -131,7 +134,7 @@ pub fn simulate_with_settings(
         &learned,
         &mut sensor,
         &|x| Some(x[3]),
-        StallRule::default(),
+        &ClosedLoop::new(scenario.closed_loop.controller),
     )?;
     Ok(RobotRun {
         trajectory,

@@ -7,6 +7,7 @@
 //! Parsing rejects unknown keys (with the TOML line), and [`Scenario::validate`]
 //! checks every number before anything runs, naming the field.
 
+use crate::core::closed_loop::ControllerKind;
 use crate::learn::LearnSettings;
 use crate::scenario::{Checker, ScenarioError, checker};
 use crate::systems::unicycle::dynamics::RobotState;
@@ -123,12 +124,19 @@ pub struct TrainingSpec {
 }
 
 /// Controller settings used in the closed loop (`simulate`) but never while
-/// labelling, so that labels stay exactly those of `docs/method.md`, section 8.
+/// labelling, so that labels stay exactly those of `docs/method.md`, section 8:
+/// the `[closed_loop]` table of every scenario file
+/// ([`crate::scenario::ClosedLoopTable`]) with the robot's detour tie-break.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClosedLoopSettings {
-    /// Activation clearance (m) of the detour tie-break of the heading CLF
-    /// (default: absent, off); see [`crate::systems::unicycle::detour_heading`].
+    /// `"default"` or `"paper"` ([`ControllerKind`]).
+    #[serde(default)]
+    pub controller: ControllerKind,
+    /// Activation clearance (m) of the detour tie-break of the heading CLF;
+    /// 0 turns it off. Default: the turning radius `v_max / u1_max` for the
+    /// default controller, off for the paper's; see
+    /// [`crate::systems::unicycle::detour_heading`].
     pub detour_clearance: Option<f64>,
 }
 
@@ -494,8 +502,28 @@ impl Scenario {
     /// [`ClosedLoopSettings`].
     pub fn closed_loop_settings(&self, relax_bounds: bool) -> ControllerSettings {
         ControllerSettings {
-            detour_clearance: self.closed_loop.detour_clearance,
+            detour_clearance: self.detour_clearance(),
             ..self.controller_settings(relax_bounds)
+        }
+    }
+
+    /// This scenario in the closed loop of `kind` (the file's when `None`).
+    pub fn with_controller(&self, kind: Option<ControllerKind>) -> Scenario {
+        let mut s = self.clone();
+        if let Some(kind) = kind {
+            s.closed_loop.controller = kind;
+        }
+        s
+    }
+
+    /// The detour tie-break's activation clearance in the closed loop: the
+    /// file's (0: off), else the turning radius `v_max / u1_max` for the
+    /// default controller and none for the paper's.
+    pub fn detour_clearance(&self) -> Option<f64> {
+        match self.closed_loop.detour_clearance {
+            Some(w) => (w > 0.0).then_some(w),
+            None => (self.closed_loop.controller == ControllerKind::Default)
+                .then(|| self.limits.v_max / self.limits.u1_max),
         }
     }
 
@@ -615,15 +643,23 @@ pub fn type_disks_at(t: &ObstacleType, at: [f64; 2]) -> Vec<ActiveDisk> {
 mod tests {
     use super::*;
 
-    /// Both shipped robot files are the default controller (no detour tie-break).
+    /// Both shipped robot files run the default controller, whose detour
+    /// tie-break acts at the turning radius `v_max / u1_max` (10 m); the
+    /// paper's controller has none, and 0 turns it off.
     #[test]
     fn shipped_closed_loop_settings_are_spec() {
         for name in ["robot-regular", "robot-irregular"] {
-            assert_eq!(
-                Scenario::load(name).unwrap().closed_loop,
-                ClosedLoopSettings::default(),
-                "{name}"
-            );
+            let mut s = Scenario::load(name).unwrap();
+            assert_eq!(s.closed_loop, ClosedLoopSettings::default(), "{name}");
+            assert_eq!(s.closed_loop.controller, ControllerKind::Default);
+            assert_eq!(s.detour_clearance(), Some(10.0), "{name}");
+            s.closed_loop.controller = ControllerKind::Paper;
+            assert_eq!(s.detour_clearance(), None, "{name}");
+            s.closed_loop.detour_clearance = Some(5.0);
+            assert_eq!(s.detour_clearance(), Some(5.0), "{name}");
+            s.closed_loop.controller = ControllerKind::Default;
+            s.closed_loop.detour_clearance = Some(0.0);
+            assert_eq!(s.detour_clearance(), None, "{name}");
         }
     }
 

@@ -94,12 +94,13 @@ impl Scenario {
                 "--destination and --all-destinations exclude each other".into(),
             ));
         }
-        let mut s = match opts.destination {
+        let s = match opts.destination {
             Some(d) => self.with_destination(d)?,
             None => self.clone(),
         };
+        let mut s = s.with_controller(opts.controller);
         if let Some(w) = opts.detour_clearance {
-            s.closed_loop.detour_clearance = (w != 0.0).then_some(w);
+            s.closed_loop.detour_clearance = Some(w);
             s.validate()?;
         }
         Ok(s)
@@ -535,6 +536,7 @@ pub fn montecarlo(
     events: Events<'_>,
 ) -> Result<MonteCarloReport, AppError> {
     opts.validate()?;
+    let base = &base.with_controller(opts.controller);
     let mut sources = vec![base.clone()];
     let mixed;
     let scenario: &Scenario = match &opts.mix {

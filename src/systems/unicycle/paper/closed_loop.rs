@@ -1,9 +1,11 @@
 //! The closed loops of the paper: destinations a–h on robot-regular
-//! (Fig. 6) and the irregular cases 1 and 2 (Fig. 7, also with the detour
-//! tie-break), every run counted over the sensor seeds, beside Fig. 4.
+//! (Fig. 6) and the irregular cases 1 and 2 (Fig. 7), in the paper's closed
+//! loop and again in our default one, every run counted over the sensor
+//! seeds, beside Fig. 4.
 
 use std::fmt::Write as _;
 
+use crate::core::closed_loop::ControllerKind;
 use crate::core::simulate::Outcome;
 use crate::io::csv_table;
 use crate::paper::section::{
@@ -23,8 +25,8 @@ use crate::systems::unicycle::scenario::Scenario;
 use super::MARKERS;
 use super::fig4::{self, Fig4Facts};
 use super::outcomes::{
-    OUTCOME_HEADER, OutcomeCounts, RunRow, counts_of, counts_table, loop_claim, outcome,
-    outcome_rows, runs_text, shortfall_words, summarize,
+    DEFAULT_SUFFIX, OUTCOME_HEADER, OutcomeCounts, PLAIN_DEFAULT, RunRow, counts_of, counts_table,
+    loop_claim, outcome, outcome_rows, runs_text, shortfall_words, summarize,
 };
 
 /// A closed-loop controller: name, features key (`none` for plain), learned rows.
@@ -57,6 +59,39 @@ fn closed_loop(
         }
     }
     Ok(first)
+}
+
+/// The plain QP and both learned constraints of `rows` run again in our
+/// default closed loop (`scenario` is judged in the paper's), their names
+/// ending in [`DEFAULT_SUFFIX`]; `default_name` names the default features'
+/// controller. Returns the first seed's runs, as [`closed_loop`].
+fn in_default_loop(
+    scenario: &Scenario,
+    rows: &LearnedConstraints<'_>,
+    default_name: &str,
+    ctx: &PaperContext<'_>,
+    outcomes: &mut Vec<RunRow>,
+) -> Result<Vec<Vec<(String, RobotRun)>>, ReportError> {
+    let mut ours = scenario.clone();
+    ours.closed_loop.controller = ControllerKind::Default;
+    closed_loop(
+        &ours,
+        &[
+            (PLAIN_DEFAULT, "none", &[]),
+            (
+                &format!("learned{DEFAULT_SUFFIX}"),
+                RobotFeatures::Relative.key(),
+                rows.paper,
+            ),
+            (
+                &format!("{default_name}{DEFAULT_SUFFIX}"),
+                rows.default_key,
+                rows.default,
+            ),
+        ],
+        ctx,
+        outcomes,
+    )
 }
 
 fn runs(v: &[(String, RobotRun)]) -> Vec<LabelledRun<'_>> {
@@ -123,6 +158,7 @@ pub(super) fn fig6(
         ctx,
         outcomes,
     )?;
+    in_default_loop(regular, rows, &regd_name, ctx, outcomes)?;
     for (runs_of, stem, title) in [
         (
             &first[0],
@@ -212,15 +248,16 @@ fn chatter_words(runs: &[(String, RobotRun)], u1_max: f64) -> String {
     }
 }
 
-/// Fig. 7: cases 1 and 2 of `irregular`, plain and with each learned
-/// constraint, and again with the detour tie-break; one map of the first seed.
+/// Fig. 7: cases 1 and 2 of `irregular` (the paper's closed loop), plain and
+/// with each learned constraint, and again in our default closed loop; one
+/// map of the first seed.
 pub(super) fn fig7(
     ctx: &PaperContext<'_>,
     irregular: &Scenario,
     rows: &LearnedConstraints<'_>,
     outcomes: &mut Vec<RunRow>,
 ) -> Result<Figure, ReportError> {
-    ctx.stage("Fig. 7 (robot-irregular: cases 1 and 2, with and without the detour tie-break)");
+    ctx.stage("Fig. 7 (robot-irregular: cases 1 and 2, the paper's closed loop and ours)");
     let irrd_name = format!("learned ({})", rows.default_key);
     let first = closed_loop(
         irregular,
@@ -232,21 +269,7 @@ pub(super) fn fig7(
         ctx,
         outcomes,
     )?;
-    // The same runs with the detour tie-break of the heading CLF (off in the
-    // shipped scenario, which is the default controller) at the turning radius
-    // v_max / u1_max, so that its share in the outcome stays visible.
-    let mut irregular_detour = irregular.clone();
-    irregular_detour.closed_loop.detour_clearance =
-        Some(irregular.limits.v_max / irregular.limits.u1_max);
-    let detour = closed_loop(
-        &irregular_detour,
-        &[
-            ("plain, detour", "none", &[]),
-            ("learned, detour", RobotFeatures::Relative.key(), rows.paper),
-        ],
-        ctx,
-        outcomes,
-    )?;
+    let ours = in_default_loop(irregular, rows, &irrd_name, ctx, outcomes)?;
     let fig7 = [
         ("plain", &first[0]),
         ("learned, paper features", &first[1]),
@@ -254,7 +277,13 @@ pub(super) fn fig7(
             &*format!("learned, {} (default)", features_phrase(rows.default_key)),
             &first[2],
         ),
-        ("learned, paper features + detour", &detour[1]),
+        (
+            &*format!(
+                "learned, {}, default controller",
+                features_phrase(rows.default_key)
+            ),
+            &ours[2],
+        ),
     ];
     let fig7_controllers: Vec<ControllerRuns<'_>> = fig7
         .iter()
@@ -281,7 +310,7 @@ pub(super) fn fig7(
         stem: "fig7_irregular_cases".into(),
         group: "fig7".into(),
         caption: format!(
-            "Fig. 7: irregular obstacle, cases 1 and 2 (colour: controller; line style: case, 1 {}, 2 {}; start and destination markers carry the case number). {}.{why_stalled} The detour tie-break aims the heading CLF past the disks' shadow (docs/method.md, sections 4 and 11.4). {MARKERS}. {}",
+            "Fig. 7: irregular obstacle, cases 1 and 2 (colour: controller; line style: case, 1 {}, 2 {}; start and destination markers carry the case number). {}.{why_stalled} The default controller is our closed loop (sampled-data check, deadlock escape, the detour tie-break that aims the heading CLF past the disks' shadow; docs/method.md, sections 2.1, 4 and 4.1). {MARKERS}. {}",
             Dash::ALL[0].name(),
             Dash::ALL[1].name(),
             fig7_counts.join("; "),
@@ -315,6 +344,16 @@ fn loop_claims(l: &ClosedLoop, counts: &[OutcomeCounts], seeds: usize) -> Vec<Cl
             true,
             format!("{reg_default} features, our default"),
         ),
+        (
+            format!("learned{DEFAULT_SUFFIX}"),
+            true,
+            "the paper's features, our default closed loop".to_owned(),
+        ),
+        (
+            format!("learned ({reg_default}){DEFAULT_SUFFIX}"),
+            true,
+            format!("{reg_default} features, our default closed loop"),
+        ),
     ];
     let irregular = [
         (
@@ -328,14 +367,19 @@ fn loop_claims(l: &ClosedLoop, counts: &[OutcomeCounts], seeds: usize) -> Vec<Cl
             format!("learned constraint, {irr_default} features (our default)"),
         ),
         (
-            "learned, detour".to_owned(),
+            format!("learned{DEFAULT_SUFFIX}"),
             true,
-            "learned constraint (paper features) with the detour tie-break".to_owned(),
+            "learned constraint (paper features) in our default closed loop".to_owned(),
         ),
         (
-            "plain, detour".to_owned(),
+            format!("learned ({irr_default}){DEFAULT_SUFFIX}"),
             true,
-            "plain QP with the detour tie-break, no learned rows".to_owned(),
+            format!("learned constraint, {irr_default} features, in our default closed loop"),
+        ),
+        (
+            PLAIN_DEFAULT.to_owned(),
+            true,
+            "plain QP in our default closed loop, no learned rows".to_owned(),
         ),
     ];
     let mut out = Vec::new();
@@ -452,6 +496,7 @@ pub(super) fn section(ctx: &PaperContext<'_>, l: ClosedLoop) -> Result<Section, 
         files: vec![("closed_loop.csv".into(), csv_table(&OUTCOME_HEADER, &rows))],
         file_names: vec!["`closed_loop.csv`".into()],
         summary,
+        additions: vec!["our default closed loop".into()],
         ..Section::default()
     })
 }

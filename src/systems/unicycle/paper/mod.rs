@@ -5,6 +5,7 @@
 //! [`RobotFeatures::default_for`]. The registry row's `paper` field is
 //! [`EXPERIMENTS`].
 
+use crate::core::closed_loop::ControllerKind;
 use crate::paper::section::{
     GlossaryEntry, PaperContext, PaperExperiments, ReportError, Section, SettingsItem,
 };
@@ -34,8 +35,12 @@ const MARKERS: &str = "▷ start (pointing along the start heading), ★ destina
 /// Runs Fig. 4, Table I, Fig. 6, Table II and Fig. 7 in that order; returns
 /// the Tables, coverage and closed-loop sections.
 fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
-    let regular = Scenario::load("robot-regular")?;
-    let irregular = Scenario::load("robot-irregular")?;
+    // The paper's claims are judged with the paper's closed loop; Figs. 6
+    // and 7 add our default one beside it.
+    let mut regular = Scenario::load("robot-regular")?;
+    let mut irregular = Scenario::load("robot-irregular")?;
+    regular.closed_loop.controller = ControllerKind::Paper;
+    irregular.closed_loop.controller = ControllerKind::Paper;
     let reg_default = default_features(&regular)?;
     let irr_default = default_features(&irregular)?;
     let (fig4, mut loop_figures) = fig4::run(ctx, &regular)?;
@@ -131,20 +136,20 @@ fn glossary(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<Gloss
         (40, "in band / test (in band)", "states drawn in the sampling band (distance 7-13 m to the nearest centre); the final test draws batches until it holds at least the paper's count of admissible states".into()),
         (50, "generalization", "states of the band outside the sampling band (distance 13-32 m): their infeasibility rate, and the share with H >= 0".into()),
         (60, "H >= 0 (gen.)", "among generalization states with b >= 0 and ψ1 >= 0 for every disk, the share with every H_k >= 0 (the paper's \"accuracy 100 % (i.e. H >= 0)\")".into()),
-        (130, "controller", "`plain`: the CBF-CLF-QP (overtaking: CBF-QP) without learned rows; `learned`: with the learned constraint, the paper's features; `learned (polar)` and the like: with the named features; `..., detour`: with the detour tie-break".into()),
-        (140, "min clearance [m]", format!("the smallest distance to the safe circle of any obstacle (or the other car's covering disk) over the run; negative beyond {COLLISION_TOLERANCE:e} m is a collision (within it, a run sliding along a barrier; the Monte-Carlo study counts the same way)")),
+        (130, "controller", "`plain`: the CBF-CLF-QP (overtaking: CBF-QP) without learned rows; `learned`: with the learned constraint, the paper's features; `learned (polar)` and the like: with the named features; all of these run the paper's closed loop; `..., default controller`: the same rows in our default closed loop (sampled-data check, deadlock escape, detour tie-break, learned rows relaxed on conflict; docs/method.md, sections 2.1 and 4.1)".into()),
+        (140, "min clearance [m]", format!("the smallest distance to the safe circle of any obstacle (or the other car's covering disk) over the run, measured at eight points of every step; any negative value is a collision (COLLISION_TOLERANCE = {COLLISION_TOLERANCE}; the Monte-Carlo study counts the same way)")),
         (150, "final distance [m]", "distance to the destination at the last recorded state".into()),
         (190, "features", format!(". Robot: {}, `relative` the paper's; *our default* is what `RobotFeatures::default_for` picks for the type's number of disks ({} for a single disk, {} for the irregular pair)",
             keys(RobotFeatures::ALL.iter().map(|f| f.key())),
             reg_default.key(),
             irr_default.key())),
-        (200, "feasible / clear / arrived", format!("every QP of the run feasible / minimum clearance to every obstacle not negative beyond {COLLISION_TOLERANCE:e} m / within the arrival radius (1 m) of the destination by t_f; \"feasible, clear and arrived\" is the closed-loop success (docs/method.md, section 9)")),
+        (200, "feasible / clear / arrived", "every QP of the run feasible / minimum clearance to every obstacle not negative / within the arrival radius (1 m) of the destination by t_f; \"feasible, clear and arrived\" is the closed-loop success (docs/method.md, section 9)".into()),
         (210, "outcome: arrived", "the run reached its destination (feasible throughout)".into()),
         (220, "outcome: infeasible", "a QP turned infeasible; the run stops there (a red × on figures)".into()),
         (230, "outcome: stalled", "the robot stopped short of the destination: slower than the stall speed for the stall time (docs/method.md, section 11.4); ■ on figures, at the start of the stall".into()),
         (240, "outcome: timed_out", "still on its way at t_f; ◆ on figures".into()),
         (250, "sensor seed", "seed of the sensor's noise; the closed-loop tables count every seed, the figures show the first".into()),
-        (260, "detour", "the optional tie-break of the heading CLF (`[closed_loop] detour_clearance`, here v_max / u1_max = 10 m): when a near disk hides the destination, aim past the disks' shadow (docs/method.md, sections 4 and 11.4); off in the shipped scenarios".into()),
+        (260, "default controller", "our closed loop, the default of `simulate` and `montecarlo` (`[closed_loop] controller = \"default\"`; `\"paper\"` or `--controller paper` is the paper's): every step's control is checked over the step and re-solved with a margin when a barrier would dip below 0 between samples; a standstill held by a barrier row is escaped; the heading CLF aims past a disk's shadow within v_max / u1_max = 10 m (the detour tie-break); learned rows that conflict with the hard rows are relaxed for that step (docs/method.md, sections 2.1, 4 and 4.1)".into()),
         (271, "reproduced / better / short", " Closed loops: *reproduced* when the claim holds on every run counted (Fig. 7: every QP feasible, no collision, and more than half of the runs arrive, the paper's \"in most cases\"), else *short*.".into()),
     ];
     GlossaryEntry::rows(rows)
@@ -158,7 +163,7 @@ fn settings(reg_default: RobotFeatures, irr_default: RobotFeatures) -> Vec<Setti
             reg_default.key(),
             irr_default.key()
         )),
-        (40, "the robot-irregular `detour` rows add the detour tie-break of the heading CLF at clearance v_max / u1_max (off in the shipped scenario)".into()),
+        (40, "the paper's claims are judged with the paper's closed loop (`--controller paper`); the `default controller` rows beside them run our default closed loop".into()),
         (50, "Fig. 5 slice: heading θ = 0 (toward +x), speed = the fastest training speed".into()),
     ]
     .into_iter()

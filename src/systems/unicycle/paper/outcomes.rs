@@ -13,13 +13,21 @@ use crate::paper::verdict::RUNS_GAP;
 use crate::systems::unicycle::run::{COLLISION_TOLERANCE, RobotRun};
 use crate::systems::unicycle::scenario::Scenario;
 
+/// The suffix of a controller's name when it runs our default closed loop
+/// (`ControllerKind::Default`); without it, the paper's.
+pub(super) const DEFAULT_SUFFIX: &str = ", default controller";
+
+/// The plain QP in our default closed loop.
+pub(super) const PLAIN_DEFAULT: &str = "plain, default controller";
+
 /// One closed-loop run, a row of `closed_loop.csv`.
 #[derive(Clone, Debug, Serialize)]
 pub struct RunRow {
     /// Scenario.
     pub scenario: String,
     /// Controller (`plain`, `learned` with the paper's features, `learned
-    /// (polar)` with the named features, `..., detour` with the tie-break).
+    /// (polar)` with the named features, in the paper's closed loop; `...,
+    /// default controller` in ours).
     pub controller: String,
     /// Features of the learned rows (`none` for the plain QP).
     pub features: String,
@@ -180,7 +188,10 @@ pub(super) fn shortfall_words(rows: &[RunRow], scenario: &str, controller: &str)
 /// (Fig. 6); robot-irregular's "feasible, trap avoided, reached in most
 /// cases" (Fig. 7). `None` for the plain QP (the paper shows no such runs).
 pub(super) fn loop_claim(c: &OutcomeCounts) -> Option<(&'static str, Verdict, bool)> {
-    if !c.controller.starts_with("learned") && c.controller != "plain, detour" {
+    // The plain QP is judged only where a claim concerns it: the irregular
+    // trap in our closed loop (the paper's plain runs have no claim).
+    let plain_ours = c.controller == PLAIN_DEFAULT && c.scenario == "robot-irregular";
+    if !c.controller.starts_with("learned") && !plain_ours {
         return None;
     }
     let gap = (c.succeeded as f64) < RUNS_GAP * c.runs as f64;
@@ -213,7 +224,7 @@ pub struct OutcomeCounts {
     pub runs: usize,
     /// Runs with an infeasible QP.
     pub infeasible: usize,
-    /// Runs whose min clearance is negative beyond [`COLLISION_TOLERANCE`].
+    /// Runs whose min clearance is negative ([`COLLISION_TOLERANCE`] is 0).
     pub collisions: usize,
     /// Runs that arrived.
     pub arrived: usize,
@@ -225,9 +236,8 @@ pub struct OutcomeCounts {
     pub succeeded: usize,
 }
 
-/// A collision: the min clearance is negative beyond [`COLLISION_TOLERANCE`]
-/// (the numerical tolerance of a run that slides along a barrier), as the
-/// Monte-Carlo study counts it.
+/// A collision: the min clearance is below `-COLLISION_TOLERANCE` (0: any
+/// negative clearance), as the Monte-Carlo study counts it.
 fn collided(min_clearance: f64) -> bool {
     min_clearance < -COLLISION_TOLERANCE
 }
@@ -382,14 +392,11 @@ mod tests {
         }
     }
 
-    /// A run sliding along a barrier (clearance within the tolerance) is
-    /// clear, as the Monte-Carlo study counts it; beyond it, a collision.
+    /// A run that touches a barrier (clearance exactly 0) is clear; any
+    /// negative clearance, however small, is a collision.
     #[test]
-    fn collisions_count_beyond_the_tolerance() {
-        let c = &summarize(&[
-            run(-0.5 * COLLISION_TOLERANCE),
-            run(-2.0 * COLLISION_TOLERANCE),
-        ])[0];
+    fn any_negative_clearance_is_a_collision() {
+        let c = &summarize(&[run(0.0), run(-1e-15)])[0];
         assert_eq!((c.runs, c.collisions, c.succeeded), (2, 1, 1));
     }
 }
