@@ -68,10 +68,10 @@ impl Default for StallRule {
 }
 
 /// The sampled-data check (`docs/method.md`, section 2.1): after each QP the
-/// step is predicted with the held control; if a barrier would fall below
-/// zero at one of `substeps` points of the step, or the next state would
-/// leave a set `C_i` of the HOCBF chain, or the row itself would fail there,
-/// the QP is solved again with that obstacle's rows tightened by a margin.
+/// step is predicted with the held control; if an obstacle's clearance would
+/// fall below zero at one of the [`ClosedLoop::clearance_points`] of the
+/// step, or the next state would leave a set `C_i` of a HOCBF chain, the QP
+/// is solved again with the failing rows tightened by a margin.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampledData {
     /// How often a step's margins may grow before the step keeps its best
