@@ -186,11 +186,20 @@ pub struct HardRow<const M: usize> {
     pub learned_h: Option<f64>,
     /// Relaxed with its own slack variable.
     pub soft: bool,
-    /// The barrier's `psi` chain when it is a HOCBF row (pushed by
-    /// [`CbfQp::push_barrier`]), for the sampled-data check of the closed loop.
-    pub chain: Option<BarrierRow<M>>,
-    /// The obstacle whose rows these are (set by [`CbfQp::set_owner`]).
+}
+
+/// A barrier row as the closed loop's sampled-data check sees it
+/// ([`CbfQp::chains`]): where it sits among the hard rows, whose it is, and
+/// its `psi` chain.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChainRow<const M: usize> {
+    /// Index in [`CbfQp::rows`].
+    pub index: usize,
+    /// The obstacle whose row it is (`None`: a row of the plant's own, such
+    /// as a speed limit; set by [`CbfQp::set_owner`]).
     pub owner: Option<usize>,
+    /// The row with its chain.
+    pub barrier: BarrierRow<M>,
 }
 
 /// The result of one QP.
@@ -282,6 +291,10 @@ pub struct CbfQp<const M: usize> {
     reference: Option<[f64; M]>,
     /// The obstacle of the rows being pushed ([`Self::set_owner`]).
     owner: Option<usize>,
+    /// Record the barrier rows' chains ([`Self::record_chains`]).
+    record_chains: bool,
+    /// The chains recorded since [`Self::clear`].
+    chains: Vec<ChainRow<M>>,
     admissible: bool,
     a: Vec<f64>,
     b: Vec<f64>,
@@ -347,6 +360,8 @@ impl<const M: usize> CbfQp<M> {
             clfs: Vec::with_capacity(clf_rows),
             reference: None,
             owner: None,
+            record_chains: false,
+            chains: Vec::new(),
             admissible: true,
             a: Vec::with_capacity(vars * rows),
             b: Vec::with_capacity(rows),
@@ -392,6 +407,7 @@ impl<const M: usize> CbfQp<M> {
         self.clfs.clear();
         self.reference = None;
         self.owner = None;
+        self.chains.clear();
         self.admissible = true;
         self.relaxed_on_conflict = false;
         self.solved = None;
@@ -400,24 +416,41 @@ impl<const M: usize> CbfQp<M> {
     }
 
     /// Adds the hard row `a . u + c >= 0`.
+    #[inline]
     pub fn push_hard(&mut self, row: Row<M>, tag: RowTag) {
         self.rows.push(HardRow {
             row,
             tag,
             learned_h: None,
             soft: false,
-            chain: None,
-            owner: self.owner,
         });
     }
 
     /// Adds a barrier row and records whether the state lies in its sets `C_i`.
+    #[inline]
     pub fn push_barrier(&mut self, row: &BarrierRow<M>, tag: RowTag) {
         self.admissible &= row.admissible();
         self.push_hard(row.row, tag);
-        if let Some(last) = self.rows.last_mut() {
-            last.chain = Some(*row);
+        if self.record_chains {
+            self.chains.push(ChainRow {
+                index: self.rows.len() - 1,
+                owner: self.owner,
+                barrier: *row,
+            });
         }
+    }
+
+    /// Keep each barrier row's chain and owner from now on (off by default:
+    /// only the closed loop's sampled-data check reads them, and labelling
+    /// should not pay for them).
+    pub fn record_chains(&mut self, on: bool) {
+        self.record_chains = on;
+    }
+
+    /// The barrier rows pushed since [`Self::clear`] with their chains, in
+    /// push order (empty unless [`Self::record_chains`]).
+    pub fn chains(&self) -> &[ChainRow<M>] {
+        &self.chains
     }
 
     /// Marks the rows pushed from now on as obstacle `owner`'s (`None`: rows
@@ -468,8 +501,6 @@ impl<const M: usize> CbfQp<M> {
             tag,
             learned_h: Some(h),
             soft: self.settings.soften_learned_outside && h < 0.0,
-            chain: None,
-            owner: self.owner,
         });
         Ok(())
     }
@@ -599,6 +630,7 @@ impl<const M: usize> CbfQp<M> {
     /// `relax_on_conflict` or [`CbfQpSettings::relax_on_conflict`] is set,
     /// solves it again with every learned row relaxed (the closed loop's
     /// default controller, `docs/method.md`, section 8.7).
+    #[inline]
     pub fn solve_relaxing(
         &mut self,
         relax_on_conflict: bool,

@@ -230,6 +230,7 @@ where
 /// Clears `qp` and pushes the rows that do not depend on learning or the
 /// goal: the plant's state rows, then each active obstacle's rows (marked
 /// with its index, [`CbfQp::set_owner`]), in the order [`build_qp`] uses.
+#[inline]
 pub fn push_hard_rows<P, const N: usize, const M: usize>(
     plant: &P,
     qp: &mut CbfQp<M>,
@@ -253,6 +254,7 @@ where
 /// [`build_qp`] with the escape objective of a standstill being resolved
 /// ([`Plant::escape_objective`]); `Ok(true)` when the escape objective was used.
 #[allow(clippy::too_many_arguments)]
+#[inline]
 pub fn build_qp_escaping<P, const N: usize, const M: usize>(
     plant: &P,
     qp: &mut CbfQp<M>,

@@ -345,6 +345,9 @@ where
     let mut qp = plant_qp(plant, rows_hint, 2);
     qp.reset_warm_start();
     let mut probe = plant_qp(plant, rows_hint, 2);
+    let check = closed_loop.sampled_data.is_some();
+    qp.record_chains(check);
+    probe.record_chains(check);
     let mut sensed = vec![false; n_obs];
     let mut active: Vec<usize> = Vec::with_capacity(n_obs);
     let mut state = spec.start;
@@ -714,11 +717,10 @@ where
     // The barrier rows at the next state, in the same order as `qp`'s own
     // (state rows, then each active obstacle's rows, learned rows after them).
     push_hard_rows(plant, probe, next, t_next, s.scene)?;
-    for (k, (now, later)) in rows.iter().zip(probe.rows()).enumerate() {
-        let (Some(c_now), Some(c_next)) = (now.chain, later.chain) else {
-            continue;
-        };
-        if now.tag != later.tag || c_now.degree != c_next.degree {
+    for (now, later) in qp.chains().iter().zip(probe.chains()) {
+        let (c_now, c_next) = (now.barrier, later.barrier);
+        let same = rows[now.index].tag == probe.rows()[later.index].tag;
+        if !same || c_now.degree != c_next.degree {
             continue;
         }
         let m = c_now.degree;
@@ -726,6 +728,7 @@ where
             let floor = c_now.psi[j].min(0.0);
             let short = floor - c_next.psi[j];
             if short > 0.0 {
+                let k = now.index;
                 need[k] = need[k].max(short * lift(m - j, s.dt));
             }
         }
@@ -745,12 +748,9 @@ where
         let lowest = c[1..].iter().copied().fold(f64::INFINITY, f64::min);
         let short = c[0].min(0.0) - (lowest - curvature * h * h / 8.0);
         if short > 0.0 {
-            for (k, r) in rows.iter().enumerate() {
-                if r.owner == Some(i)
-                    && let Some(chain) = r.chain
-                {
-                    need[k] = need[k].max(short * lift(chain.degree, s.dt));
-                }
+            for c in qp.chains().iter().filter(|c| c.owner == Some(i)) {
+                let k = c.index;
+                need[k] = need[k].max(short * lift(c.barrier.degree, s.dt));
             }
         }
     }
