@@ -8,6 +8,7 @@
 //! hold of paper §II: one QP per step, its control held for `dt`. The default
 //! adds the two closed-loop mechanisms; labels never use them.
 
+use crate::core::check::Fields;
 use crate::core::controller::InputBounds;
 
 /// Which closed-loop controller runs the QP (scenario key
@@ -145,35 +146,31 @@ impl ClosedLoop {
 
     /// Checks the numbers (a message naming the field).
     pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "closed loop: {name} = {v} must be positive and finite"
-                ))
-            }
-        };
-        positive("stall.speed", self.stall.speed)?;
-        positive("stall.duration", self.stall.duration)?;
-        if !(1..=1000).contains(&self.clearance_points) {
-            return Err(format!(
-                "closed loop: clearance_points = {} must be in 1..=1000",
-                self.clearance_points
-            ));
-        }
-        if let Some(s) = self.sampled_data
-            && !(1..=64).contains(&s.max_tries)
-        {
-            return Err(format!(
-                "closed loop: sampled_data.max_tries = {} must be in 1..=64",
-                s.max_tries
-            ));
+        let ck = Fields::new(|field: &str, value, expected: &str| {
+            format!("closed loop: {field} = {value}: expected {expected}")
+        });
+        ck.positive("stall.speed", self.stall.speed)?;
+        ck.positive("stall.duration", self.stall.duration)?;
+        let points = self.clearance_points;
+        ck.require(
+            (1..=1000).contains(&points),
+            "clearance_points",
+            points,
+            "1 to 1000",
+        )?;
+        if let Some(s) = self.sampled_data {
+            let tries = s.max_tries;
+            ck.require(
+                (1..=64).contains(&tries),
+                "sampled_data.max_tries",
+                tries,
+                "1 to 64",
+            )?;
         }
         if let Some(d) = self.deadlock {
-            positive("deadlock.speed", d.speed)?;
-            positive("deadlock.duration", d.duration)?;
-            positive("deadlock.max_escape", d.max_escape)?;
+            ck.positive("deadlock.speed", d.speed)?;
+            ck.positive("deadlock.duration", d.duration)?;
+            ck.positive("deadlock.max_escape", d.max_escape)?;
         }
         Ok(())
     }

@@ -175,11 +175,7 @@ pub trait SystemScenario: Send + Sync + Debug {
         if let Some(out) = out {
             self.write_run(model, &run, out)?;
         }
-        Ok(SimulateReport {
-            warnings: Vec::new(),
-            lines: vec![run.summary.clone()],
-            runs: vec![(String::new(), run)],
-        })
+        Ok(SimulateReport::single(run))
     }
     /// Writes the files of one run into the folder `out` (checked by
     /// [`crate::io::check_output_dir`]): by default `trajectory.csv`,

@@ -120,6 +120,17 @@ pub struct SimulateReport {
     pub runs: Vec<(String, RunRecord)>,
 }
 
+impl SimulateReport {
+    /// The report of one run: its summary line, no warnings.
+    pub fn single(run: RunRecord) -> Self {
+        Self {
+            warnings: Vec::new(),
+            lines: vec![run.summary.clone()],
+            runs: vec![(String::new(), run)],
+        }
+    }
+}
+
 /// A learned constraint of a Monte-Carlo controller: a model file, or a
 /// model in memory (Python's `Model`).
 #[derive(Clone, Debug)]

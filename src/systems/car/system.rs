@@ -182,11 +182,7 @@ impl SystemScenario for DrivingScenario {
             report.summary(),
             overtaking_csv(&s, &traj),
         );
-        Ok(SimulateReport {
-            warnings: Vec::new(),
-            lines: vec![run.summary.clone()],
-            runs: vec![(String::new(), run)],
-        })
+        Ok(SimulateReport::single(run))
     }
     fn sample(&self, n: usize, region: Region, seed: u64) -> Result<Vec<f64>, AppError> {
         let problem = CarLearning::new(&car_with_model(self, None));
