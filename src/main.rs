@@ -214,6 +214,12 @@ struct LabelArgs {
     /// Learned constraint in the QP and in admissibility.
     #[arg(long)]
     constraint: Option<String>,
+    /// Label with the viability oracle instead of the QP's closed loop: 1 where
+    /// some control sequence holding input vertices keeps every hard row
+    /// satisfiable for the horizon, -1 where none was found (docs/method.md,
+    /// section 9.1). Not with --constraint.
+    #[arg(long, conflicts_with = "constraint")]
+    viability: bool,
     /// Label only the K-th of N contiguous shards of the input rows (1 <= K <= N), for
     /// array jobs (Slurm: `--shard $SLURM_ARRAY_TASK_ID/N` with `--array=1-N`). Every
     /// shard's output has the header; the N outputs in order, less their repeated
@@ -307,7 +313,11 @@ fn run_label(args: LabelArgs) -> Result<()> {
         &text,
         &name,
         args.horizon,
-        model.as_ref(),
+        if args.viability {
+            feasible::api::LabelOracle::Viability
+        } else {
+            feasible::api::LabelOracle::ClosedLoop(model.as_ref())
+        },
         args.shard,
     )?;
     out!("{csv}")?;

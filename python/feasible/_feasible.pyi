@@ -86,6 +86,16 @@ class Scenario:
         (``submit(fn, *args)`` returning futures: ``concurrent.futures``, Dask's
         ``client.get_executor()``), contiguous tasks of ``task_size`` states are
         labelled on its workers and merged in order: the same labels."""
+    def viability(
+        self,
+        states: _Floats,
+        horizon: Optional[int] = None,
+        threads: Optional[int] = None,
+    ) -> npt.NDArray[np.int8]:
+        """Labels ``(n, k)`` states with the viability oracle (docs/method.md,
+        section 9.1): ``1`` where some control sequence holding input vertices keeps
+        every hard row satisfiable for ``horizon`` steps, ``-1`` where none was found,
+        ``0`` not admissible."""
     def train(
         self,
         features: Optional[str] = None,

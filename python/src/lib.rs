@@ -732,6 +732,34 @@ impl Scenario {
         Ok(PyArray1::from_vec(py, labels))
     }
 
+    /// Labels ``states`` (an ``(n, k)`` array in :attr:`sample_names` columns)
+    /// with the viability oracle (docs/method.md, section 9.1) at ``horizon``
+    /// (default: the scenario's): ``1`` where some control sequence holding
+    /// input vertices keeps every hard row satisfiable for the horizon (a
+    /// witness was found), ``-1`` where none was, ``0`` not admissible.
+    /// Returns an ``int8`` array of length ``n``; ``threads`` sizes the pool.
+    #[pyo3(signature = (states, horizon = None, threads = None))]
+    fn viability<'py>(
+        &self,
+        py: Python<'py>,
+        states: &Bound<'py, PyAny>,
+        horizon: Option<&Bound<'py, PyAny>>,
+        threads: Option<&Bound<'py, PyAny>>,
+    ) -> PyResult<Bound<'py, PyArray1<i8>>> {
+        let horizon = opt_u64(horizon, "horizon")?;
+        feasible::api::check_horizon(horizon.map(|h| usize::try_from(h).unwrap_or(usize::MAX)))
+            .map_err(py_err)?;
+        let threads = opt_u64(threads, "threads")?;
+        let names = self.names()?;
+        let (array, _, _) = states_array(states, "states", &names, false)?;
+        let values = slice_of(&array, "states")?;
+        let scenario = self.inner.clone();
+        let labels = run_blocking(py, threads, Sink::Quiet, move |_| {
+            scenario.viability(values, horizon.map(|h| h as usize))
+        })?;
+        Ok(PyArray1::from_vec(py, labels))
+    }
+
     /// Feedback training (the paper's Tables I/II) from ``seed``: samples
     /// around the scenario's obstacle type, labels them, fits an SVM
     /// hypersurface ``H(z) >= 0`` and repeats until few sampled states fail.

@@ -35,6 +35,21 @@ def test_labels_with_model_equal_cli(tmp_path, cli, regular, regular_model, regu
     np.testing.assert_array_equal(regular.label(states, 1, model=str(regular_model_file)), want)
 
 
+@pytest.mark.parametrize("name, horizon, n", [("acc", 80, 400), ("robot-irregular", 60, 300)])
+def test_viability_labels_equal_cli(tmp_path, cli, name, horizon, n):
+    sc = feasible.Scenario.builtin(name)
+    states = sc.sample(n, "band", seed=13)
+    csv = to_csv(tmp_path / "states.csv", sc.sample_names, states)
+    want = parse_labels(cli("label", name, "--horizon", horizon, "--viability", "--input", csv))
+    got = sc.viability(states, horizon=horizon)
+    assert got.dtype == np.int8 and got.shape == (n,)
+    np.testing.assert_array_equal(got, want)
+    # The oracle admits every state the plain QP keeps feasible.
+    plain = sc.label(states, horizon=horizon)
+    assert np.all(got[plain == 1] == 1) and np.array_equal(got == 0, plain == 0)
+    assert set(np.unique(got)) == {-1, 0, 1}
+
+
 @pytest.mark.parametrize("name, n", [("acc", 400), ("overtaking", 100)])
 def test_labels_of_other_systems_equal_cli(tmp_path, cli, name, n):
     sc = feasible.Scenario.builtin(name)
@@ -111,9 +126,12 @@ def test_evaluate_equals_cli(cli, regular, regular_model, regular_model_file):
     text = cli("evaluate", "robot-regular", "--constraint", regular_model_file,
                "--samples", 3000, "--seed", 5)
     e = regular.evaluate(regular_model, samples=3000, seed=5)
-    assert set(e) == {"in_band_rate", "generalization_rate", "generalization_h_nonnegative", "coverage"}
+    assert set(e) == {"in_band_rate", "generalization_rate", "generalization_h_nonnegative",
+                      "coverage", "kernel_coverage"}
     lines = text.strip().splitlines()
-    assert len(lines) == 4
+    assert len(lines) == 5
+    # Horizon 1: the viability oracle's states are the plain-feasible ones.
+    assert e["kernel_coverage"] == e["coverage"]
     for line, v in zip(lines, e.values()):
         # e.g. "coverage: 0.964449 (5263 of 5457)"
         assert f": {v['value']:.6f} ({v['count']} of {v['of']}" in line, (v, line)

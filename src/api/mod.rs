@@ -80,9 +80,19 @@ pub fn feature_key(key: &str) -> Result<&'static str, String> {
     ))
 }
 
+/// What [`label_csv`] asks of each state.
+#[derive(Clone, Copy, Debug)]
+pub enum LabelOracle<'a> {
+    /// The QP's closed loop for the horizon, with the learned rows of the model if any.
+    ClosedLoop(Option<&'a Model>),
+    /// The viability oracle ([`SystemScenario::viability`]): some control
+    /// sequence keeps every hard row satisfiable for the horizon.
+    Viability,
+}
+
 /// `feasible label`: labels the states of the CSV `text` (named
 /// `source_name` in errors; columns [`SystemScenario::sample_names`]) at
-/// `horizon` with the learned rows of `model`, and returns the CSV
+/// `horizon` as `oracle` says, and returns the CSV
 /// `label` column. With `shard`, every row is read and checked but only
 /// the shard's rows are labelled.
 pub fn label_csv(
@@ -90,7 +100,7 @@ pub fn label_csv(
     text: &str,
     source_name: &str,
     horizon: usize,
-    model: Option<&Model>,
+    oracle: LabelOracle<'_>,
     shard: Option<crate::io::Shard>,
 ) -> Result<String, AppError> {
     check_horizon(Some(horizon))?;
@@ -99,16 +109,18 @@ pub fn label_csv(
     let rows = crate::io::parse_numeric_csv(text, &header, source_name)?;
     let range = shard.map_or(0..rows.len(), |s| s.range(rows.len()));
     let values: Vec<f64> = rows[range.clone()].iter().flatten().copied().collect();
-    let labels = scenario
-        .label(&values, Some(horizon), model)
-        .map_err(|e| match shard {
-            Some(s) => AppError::Input(format!(
-                "--shard {s}: data rows {} to {} of the input (its states counted from 0): {e}",
-                range.start + 1,
-                range.end
-            )),
-            None => e,
-        })?;
+    let labels = match oracle {
+        LabelOracle::ClosedLoop(model) => scenario.label(&values, Some(horizon), model),
+        LabelOracle::Viability => scenario.viability(&values, Some(horizon)),
+    };
+    let labels = labels.map_err(|e| match shard {
+        Some(s) => AppError::Input(format!(
+            "--shard {s}: data rows {} to {} of the input (its states counted from 0): {e}",
+            range.start + 1,
+            range.end
+        )),
+        None => e,
+    })?;
     let mut out = String::from("label\n");
     for l in labels {
         out.push_str(&format!("{l}\n"));

@@ -8,7 +8,8 @@
 //! "objf") → [`learned`] (the learned feasibility row, eq. "feaset") →
 //! [`plant`] (a problem stated once: rows of the system, its obstacles and
 //! goal) → [`simulate`] (the closed loop, with [`closed_loop`]'s sampled-data
-//! check and deadlock escape). [`lp2d`] is the exact 2-D LP
+//! check and deadlock escape). [`viability`] asks whether *some* control sequence keeps the
+//! rows satisfiable (the kernel learned sets are measured against). [`lp2d`] is the exact 2-D LP
 //! feasibility oracle the tests check the solver against. [`expr`] compiles
 //! user-written text (`f`, `g`, barriers, CLFs, features) into programs
 //! evaluated on the same scalars, so user systems differentiate like built-in ones.
@@ -26,3 +27,4 @@ pub mod plant;
 pub mod qp;
 pub mod simulate;
 pub mod system;
+pub mod viability;

@@ -43,9 +43,11 @@ use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES};
 use crate::core::plant::Label;
 use crate::learn::labeller::{Entry, Labeller, Via, enter};
 use crate::learn::metrics::{Evaluation, Measured, evaluate_via, wilson_upper};
-use crate::learn::problem::{LearningProblem, Region, sample_features, sample_many};
+use crate::learn::problem::{
+    LearningProblem, Region, sample_features, sample_many, with_witnesses,
+};
 pub use crate::learn::settings::{
-    Combine, IterationCounts, IterationRow, LearnError, LearnSettings, seed_for,
+    Combine, IterationCounts, IterationRow, LearnError, LearnSettings, Positives, seed_for,
 };
 use crate::learn::svm::{SvmModel, fit};
 
@@ -181,6 +183,23 @@ fn fresh_first<T>(fresh: Vec<T>, old: Vec<T>, train_n: usize, total: usize, shar
     out.extend(o);
     out.extend(f);
     out
+}
+
+/// [`Positives::Viable`]: the infeasible `labels` of `samples` (labelled
+/// without learned rows) whose state the viability oracle admits become
+/// feasible. Local, whatever the labeller: the oracle's search is no QP run.
+fn viable_positives<L, const N: usize, const M: usize>(
+    problem: &L,
+    samples: &[L::Sample],
+    labels: &mut Vec<Label>,
+    settings: &LearnSettings,
+) -> Result<(), LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let plain = std::mem::take(labels);
+    *labels = with_witnesses(problem, samples, plain, None, &settings.viability)?;
+    Ok(())
 }
 
 /// Labels `samples` with `surfaces` and counts admissible and infeasible.
@@ -331,8 +350,13 @@ where
             Region::Band,
             seed_for(seed, k, 1),
         );
-        let (labels, admissible, infeasible) = label_counts(problem, &states, &current, None, via)?;
+        let (mut labels, admissible, infeasible) =
+            label_counts(problem, &states, &current, None, via)?;
         let rate = Measured::new(infeasible, admissible).value;
+        let first_fit_viable = current.is_empty() && settings.positives == Positives::Viable;
+        if first_fit_viable {
+            viable_positives(problem, &states, &mut labels, settings)?;
+        }
         let labelled: Vec<(L::Sample, i8)> = states
             .iter()
             .zip(&labels)
@@ -407,13 +431,19 @@ where
             } else if settings.shuffle {
                 // Shuffled, the split may draw any state of the pool: the
                 // whole batch is labelled, as its draw depends on the pool.
-                let labels = via.label_all(problem, &extra, &current, None)?;
+                let mut labels = via.label_all(problem, &extra, &current, None)?;
+                if first_fit_viable {
+                    viable_positives(problem, &extra, &mut labels, settings)?;
+                }
                 pool.extend(extra.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
             } else {
                 // Both classes may be short: label in order, chunk by chunk,
                 // until both are full (later states are never reached).
                 for chunk in extra.chunks(TOP_UP_CHUNK) {
-                    let labels = via.label_all(problem, chunk, &current, None)?;
+                    let mut labels = via.label_all(problem, chunk, &current, None)?;
+                    if first_fit_viable {
+                        viable_positives(problem, chunk, &mut labels, settings)?;
+                    }
                     pool.extend(chunk.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
                     if class_count(&pool, 1) >= needed && class_count(&pool, -1) >= needed {
                         break;

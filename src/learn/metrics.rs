@@ -8,10 +8,14 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::core::controller::InputBounds;
 use crate::core::learned::Hypersurface;
-use crate::core::plant::Label;
+use crate::core::plant::{Label, Plant};
+use crate::core::viability::WitnessSearch;
 use crate::learn::labeller::Via;
-use crate::learn::problem::{LearningProblem, Region, inside_surfaces, sample_many};
+use crate::learn::problem::{
+    LearningProblem, Region, inside_surfaces, sample_many, with_witnesses,
+};
 use crate::learn::settings::{IterationRow, LearnError, LearnSettings, seed_for};
 
 /// A rate with the count behind it.
@@ -51,6 +55,13 @@ pub struct Evaluation {
     pub generalization_h_nonnegative: Measured,
     /// Among states admissible and feasible without learned rows, the share with every `H >= 0`.
     pub coverage: Measured,
+    /// Kernel coverage: among admissible states from which some control
+    /// sequence keeps every hard row satisfiable for the horizon (the
+    /// viability oracle, [`crate::core::viability`]; plain-feasible states
+    /// included), the share with every `H >= 0`. `None` where the oracle
+    /// does not apply (inputs not a box) and in files written before it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kernel_coverage: Option<Measured>,
 }
 
 /// Most batches of `test_samples` states drawn to reach the admissible target.
@@ -81,19 +92,15 @@ pub fn evaluate_via<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    let counts = TestCounts {
-        test_samples: settings.test_samples,
-        generalization_samples: settings.generalization_samples,
-        until_admissible: settings.test_until_admissible,
-    };
-    measure(problem, surfaces, counts, seed, via)
-}
-
-/// How many states [`evaluate_with`] draws.
-struct TestCounts {
-    test_samples: usize,
-    generalization_samples: usize,
-    until_admissible: bool,
+    measure(
+        problem,
+        surfaces,
+        settings.test_samples,
+        settings.generalization_samples,
+        settings,
+        seed,
+        via,
+    )
 }
 
 /// In-band rate, generalization and coverage of `surfaces`.
@@ -103,42 +110,46 @@ struct TestCounts {
 /// `until_admissible` the test set is drawn in batches of `test_samples`
 /// states until at least `test_samples` are admissible, or
 /// [`MAX_TEST_BATCHES`] batches are drawn; otherwise one batch. The first
-/// batch is the stream a single draw would use.
+/// batch is the stream a single draw would use. `settings` gives
+/// [`LearnSettings::test_until_admissible`] and the oracle's search
+/// ([`LearnSettings::viability`]); the counts are the arguments.
 pub fn evaluate_with<L, const N: usize, const M: usize>(
     problem: &L,
     surfaces: &[Hypersurface],
     test_samples: usize,
     generalization_samples: usize,
-    until_admissible: bool,
+    settings: &LearnSettings,
     seed: u64,
 ) -> Result<Evaluation, LearnError>
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    let counts = TestCounts {
+    measure(
+        problem,
+        surfaces,
         test_samples,
         generalization_samples,
-        until_admissible,
-    };
-    measure(problem, surfaces, counts, seed, Via::LOCAL)
+        settings,
+        seed,
+        Via::LOCAL,
+    )
 }
 
 /// [`evaluate_with`], labelling through `via`.
+#[allow(clippy::too_many_arguments)]
 fn measure<L, const N: usize, const M: usize>(
     problem: &L,
     surfaces: &[Hypersurface],
-    counts: TestCounts,
+    test_samples: usize,
+    generalization_samples: usize,
+    settings: &LearnSettings,
     seed: u64,
     via: Via<'_>,
 ) -> Result<Evaluation, LearnError>
 where
     L: LearningProblem<N, M> + ?Sized,
 {
-    let TestCounts {
-        test_samples,
-        generalization_samples,
-        until_admissible,
-    } = counts;
+    let until_admissible = settings.test_until_admissible;
     let count = |labels: &[Label], which: Label| labels.iter().filter(|l| **l == which).count();
     let mut test = Vec::new();
     let mut with = Vec::new();
@@ -196,12 +207,49 @@ where
             }
         }
     }
+    let kernel_coverage =
+        kernel_coverage(problem, surfaces, &test, &test_plain, &settings.viability)?;
     Ok(Evaluation {
         in_band_rate,
         generalization_rate,
         generalization_h_nonnegative: Measured::new(gen_h_ok, gen_in_c),
         coverage: Measured::new(covered, feasible_plain),
+        kernel_coverage,
     })
+}
+
+/// Among the states of `test` the viability oracle admits, the share inside
+/// every surface; `plain` are their labels without learned rows, whose
+/// feasible states need no search (the QP's own controls are a witness).
+/// `None` where the input set is not a box.
+fn kernel_coverage<L, const N: usize, const M: usize>(
+    problem: &L,
+    surfaces: &[Hypersurface],
+    test: &[L::Sample],
+    plain: &[Label],
+    search: &WitnessSearch,
+) -> Result<Option<Measured>, LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    if !matches!(
+        problem.plant().qp_settings().bounds,
+        InputBounds::Box { .. }
+    ) {
+        return Ok(None);
+    }
+    let labels = with_witnesses(problem, test, plain.to_vec(), None, search)?;
+    let mut viable = 0;
+    let mut covered = 0;
+    for (s, l) in test.iter().zip(&labels) {
+        if *l == Label::Feasible {
+            viable += 1;
+            if inside_surfaces(problem, s, surfaces) {
+                covered += 1;
+            }
+        }
+    }
+    Ok(Some(Measured::new(covered, viable)))
 }
 
 /// One-sided Wilson upper bound of a binomial share `count / of` at `confidence`.
@@ -341,11 +389,23 @@ pub fn format_table(table: &[IterationRow], evaluation: &Evaluation) -> String {
         "coverage (not in the paper): {:.4} ({} of {} plain-feasible states admitted)\n",
         e.coverage.value, e.coverage.count, e.coverage.of
     ));
+    if let Some(k) = &e.kernel_coverage {
+        out.push_str(&format!(
+            "kernel coverage (not in the paper): {:.4} ({} of {} viable states admitted)\n",
+            k.value, k.count, k.of
+        ));
+    }
     out
 }
 
 /// The evaluation as lines of text.
 pub fn format_evaluation(e: &Evaluation) -> String {
+    let kernel = e.kernel_coverage.map_or(String::new(), |k| {
+        format!(
+            "\nkernel coverage: {:.6} ({} of {} viable)",
+            k.value, k.count, k.of
+        )
+    });
     format!(
         "in-band infeasibility rate: {:.6} ({} of {} admissible)\ngeneralization infeasibility rate: {:.6} ({} of {})\ngeneralization H >= 0: {:.6} ({} of {})\ncoverage: {:.6} ({} of {})",
         e.in_band_rate.value,
@@ -360,7 +420,7 @@ pub fn format_evaluation(e: &Evaluation) -> String {
         e.coverage.value,
         e.coverage.count,
         e.coverage.of
-    )
+    ) + &kernel
 }
 
 #[cfg(test)]

@@ -18,6 +18,7 @@ use rayon::prelude::*;
 use crate::core::controller::ControlError;
 use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES};
 use crate::core::plant::{Label, Learned, Plant, label_run, plant_qp};
+use crate::core::viability::{WitnessSearch, witness};
 
 /// Where samples are drawn.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -303,6 +304,76 @@ where
             },
         )
         .collect()
+}
+
+/// The viability oracle's labels (`docs/method.md`, section 9.1) of
+/// `samples` at `horizon` (default: the problem's): `+1` where the plain QP's
+/// own closed loop stays feasible for the horizon or, failing that, some
+/// held-vertex control sequence keeps every hard row satisfiable
+/// ([`witness`]), with every obstacle of the sample's situation active; `-1`
+/// where neither; `0` not admissible. In parallel; the labels do not depend
+/// on the thread count.
+pub fn viability_all<L, const N: usize, const M: usize>(
+    problem: &L,
+    samples: &[L::Sample],
+    horizon: Option<usize>,
+    search: &WitnessSearch,
+) -> Result<Vec<Label>, ControlError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let plain = label_all_uncached(problem, samples, &[], horizon)?;
+    with_witnesses(problem, samples, plain, horizon, search)
+}
+
+/// `plain`, the labels of `samples` without learned rows at `horizon`, with
+/// every infeasible one the witness search overturns made feasible: the
+/// viability oracle's labels ([`viability_all`]) for callers that hold the
+/// plain labels already.
+pub fn with_witnesses<L, const N: usize, const M: usize>(
+    problem: &L,
+    samples: &[L::Sample],
+    mut plain: Vec<Label>,
+    horizon: Option<usize>,
+    search: &WitnessSearch,
+) -> Result<Vec<Label>, ControlError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let horizon = horizon.unwrap_or_else(|| problem.horizon());
+    check_horizon(horizon).map_err(ControlError::Settings)?;
+    search.validate().map_err(ControlError::Settings)?;
+    let at: Vec<usize> = (0..plain.len())
+        .filter(|&i| plain[i] == Label::Infeasible)
+        .collect();
+    let found: Vec<Label> = at
+        .par_iter()
+        .with_min_len(64)
+        .map_init(
+            || plant_qp(problem.plant(), 8, 2),
+            |qp, &i| {
+                if CANCEL.load(Ordering::Relaxed) {
+                    return Err(ControlError::Cancelled);
+                }
+                let s = problem.situation(&samples[i]);
+                witness(
+                    problem.plant(),
+                    qp,
+                    &s.x,
+                    s.t,
+                    &s.obstacles,
+                    horizon,
+                    search,
+                )
+            },
+        )
+        .collect::<Result<_, _>>()?;
+    for (&i, l) in at.iter().zip(found) {
+        if l == Label::Feasible {
+            plain[i] = Label::Feasible;
+        }
+    }
+    Ok(plain)
 }
 
 /// Features `z` of a sample at its start (what the SVM sees), into `z[..D]`.

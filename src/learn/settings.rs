@@ -9,7 +9,22 @@ use thiserror::Error;
 use crate::core::check::Fields;
 use crate::core::controller::ControlError;
 use crate::core::learned::SurfaceError;
+use crate::core::viability::WitnessSearch;
 use crate::learn::svm::{SvmError, SvmParams};
+
+/// Which states the first fit takes as the feasible class (`docs/method.md`, section 9.1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Positives {
+    /// The paper's: the QP's own closed loop stays feasible for the horizon.
+    #[default]
+    ClosedLoop,
+    /// The viability oracle's: some held-vertex control sequence keeps every
+    /// hard row satisfiable for the horizon (a superset of the paper's).
+    /// Only the first fit's labels change; later iterations label with the
+    /// learned rows in the QP, as always.
+    Viable,
+}
 
 /// How a new hypersurface combines with the previous ones (paper §IV-C leaves it open).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -44,6 +59,9 @@ fn is_zero(v: &f64) -> bool {
 }
 fn yes() -> bool {
     true
+}
+fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
 }
 
 /// Settings of the feedback loop. Missing fields in a file take the
@@ -122,6 +140,15 @@ pub struct LearnSettings {
     /// none, the raw features).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub feature_scale: Option<Vec<f64>>,
+    /// Which states the first fit takes as feasible (default: the paper's
+    /// closed-loop labels).
+    #[serde(skip_serializing_if = "is_default")]
+    pub positives: Positives,
+    /// The viability oracle's search, for the kernel coverage of the
+    /// evaluation and for [`Positives::Viable`] (default: vertices held 10
+    /// steps, at most 256 segments per state).
+    #[serde(skip_serializing_if = "is_default")]
+    pub viability: WitnessSearch,
 }
 
 impl Default for LearnSettings {
@@ -170,6 +197,8 @@ impl LearnSettings {
             fresh_negative_share: 0.0,
             test_until_admissible: true,
             feature_scale: None,
+            positives: Positives::ClosedLoop,
+            viability: WitnessSearch::default(),
         }
     }
 
@@ -269,6 +298,8 @@ impl LearnSettings {
                 ck.positive(&format!("feature_scale[{i}]"), v)?;
             }
         }
+        ck.at_least("viability.segment", self.viability.segment, 1)?;
+        ck.at_least("viability.budget", self.viability.budget, 1)?;
         self.svm.validate()?;
         Ok(())
     }

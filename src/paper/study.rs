@@ -318,6 +318,9 @@ pub fn iteration_block(study: &Study) -> Block {
         ),
     ));
     rows.push(row("coverage (ours)", &e.coverage, String::new()));
+    if let Some(k) = &e.kernel_coverage {
+        rows.push(row("kernel coverage (ours)", k, String::new()));
+    }
     table(
         &[
             "iter.",

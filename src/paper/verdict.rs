@@ -93,6 +93,12 @@ pub fn measured(m: &Measured) -> String {
     format!("{} ({})", fmt_rate(m.value), counts(m))
 }
 
+/// [`measured`] of a measurement that may be missing (`-`): the kernel
+/// coverage where the viability oracle does not apply.
+pub fn measured_or_dash(m: &Option<Measured>) -> String {
+    m.as_ref().map_or_else(|| "-".into(), measured)
+}
+
 /// Our 95 % interval of `m` against the paper's `figure` on `paper_n`
 /// states, in words: "our 95 % interval [0.0012, 0.0041] lies above the
 /// paper's 0.0004 (its interval up to 0.0007)".

@@ -3,6 +3,9 @@
 //! states given as rows of numbers.
 
 use super::*;
+use crate::core::plant::Label;
+use crate::core::viability::WitnessSearch;
+use crate::learn::problem::viability_all;
 
 /// Parses `values` (row-major, one sample per row) into samples of `problem`
 /// and labels them with `surfaces`.
@@ -15,6 +18,39 @@ pub fn label_values<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M>,
 {
+    // A user's own states: labelled every time (the label cache serves the
+    // repeated draws of training, and would make a timing loop measure it).
+    labels_of(problem, values, |samples| {
+        label_all_uncached(problem, samples, surfaces, horizon)
+    })
+}
+
+/// Parses `values` as [`label_values`] does and labels them with the
+/// viability oracle ([`crate::core::viability`]) at `horizon`.
+pub fn viability_values<L, const N: usize, const M: usize>(
+    problem: &L,
+    values: &[f64],
+    horizon: Option<usize>,
+    search: &WitnessSearch,
+) -> Result<Vec<i8>, AppError>
+where
+    L: LearningProblem<N, M>,
+{
+    labels_of(problem, values, |samples| {
+        viability_all(problem, samples, horizon, search)
+    })
+}
+
+/// The labels `label` gives the samples of `values`; on an error, the
+/// first state that fails alone is named (found on the error path only).
+fn labels_of<L, const N: usize, const M: usize>(
+    problem: &L,
+    values: &[f64],
+    label: impl Fn(&[L::Sample]) -> Result<Vec<Label>, ControlError>,
+) -> Result<Vec<i8>, AppError>
+where
+    L: LearningProblem<N, M>,
+{
     let names = problem.sample_names();
     let k = names.len();
     check_states(&names, values)?;
@@ -22,15 +58,10 @@ where
         .chunks(k)
         .filter_map(|c| problem.sample_from(c))
         .collect();
-    // A user's own states: labelled every time (the label cache serves the
-    // repeated draws of training, and would make a timing loop measure it).
-    match label_all_uncached(problem, &samples, surfaces, horizon) {
+    match label(&samples) {
         Ok(labels) => Ok(labels.into_iter().map(|l| l.as_i8()).collect()),
         Err(e) => {
-            // Name the first state that fails (labelled alone, on the error path only).
-            let bad = (0..samples.len()).find(|&i| {
-                label_all_uncached(problem, &samples[i..=i], surfaces, horizon).is_err()
-            });
+            let bad = (0..samples.len()).find(|&i| label(&samples[i..=i]).is_err());
             Err(match bad {
                 Some(i) => AppError::Input(format!(
                     "state {i} ({}): {e}",

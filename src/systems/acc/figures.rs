@@ -1,10 +1,15 @@
 //! Figures and the safe-set comparison of the ACC example: the run against
-//! time, and the learned set `H >= 0` beside Ames et al.'s closed-form safe
-//! set with bounded braking, `z - T v - (v - v0)² / (2 cd g) >= 0`.
+//! time, and the learned set `H >= 0` beside the exact largest feasible set
+//! (the states from which braking at the bound keeps the headway row
+//! satisfiable, `docs/method.md` section 9.1) and Ames et al.'s closed-form
+//! safe set with bounded braking, `z - T v - (v - v0)² / (2 cd g) >= 0`.
 
 use super::{AccFeatures, AccScenario, Headway};
 use feasible::core::barrier::{Hocbf, HocbfError};
+use feasible::core::controller::ControlError;
 use feasible::core::learned::{FeatureMap, Hypersurface};
+use feasible::core::plant::Label;
+use feasible::learn::problem::viability_all;
 use feasible::plot::{Dash, PlotError, RunEnd, Series, TimeFigure, TimePanel, time_svg};
 use feasible::scenario::RunRecord;
 
@@ -93,6 +98,12 @@ pub struct SafeSetComparison {
     pub learned_outside: usize,
     /// States of the closed-form set the learned set admits.
     pub closed_admitted: usize,
+    /// Grid states in the exact largest feasible set (the viability oracle).
+    pub viable: usize,
+    /// States of the exact largest feasible set the learned set admits.
+    pub viable_admitted: usize,
+    /// States of the learned set outside the exact largest feasible set.
+    pub learned_not_viable: usize,
     /// Grid states checked (`n × n` over the training boxes).
     pub grid: usize,
 }
@@ -105,6 +116,10 @@ impl SafeSetComparison {
     /// Share of the closed-form safe set that the learned set admits.
     pub fn admitted_share(&self) -> f64 {
         self.closed_admitted as f64 / self.closed_form.max(1) as f64
+    }
+    /// Share of the exact largest feasible set that the learned set admits.
+    pub fn viable_share(&self) -> f64 {
+        self.viable_admitted as f64 / self.viable.max(1) as f64
     }
 }
 
@@ -123,35 +138,84 @@ fn learned_h(
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Compares `surfaces` with the closed-form set on an `n × n` grid of the
-/// training boxes (speed × gap).
+/// Which of the states `xs` of `s` lie in the largest feasible set: braking
+/// at the bound (the input box's lower vertex, which the viability oracle
+/// tries first) keeps the headway row satisfiable over the horizon. For ACC
+/// this is exact (`docs/method.md`, section 9.1): the row is an upper bound
+/// on the force, braking is the pointwise best escape, and every state of
+/// the speed box is below the lead's speed within the horizon, after which
+/// the row only loosens.
+pub fn viable(s: &AccScenario, xs: &[[f64; 2]]) -> Result<Vec<bool>, AccFigureError> {
+    let search = s.learning.clone().unwrap_or_default().viability;
+    let labels = viability_all(&s.learning()?, xs, None, &search)?;
+    Ok(labels.into_iter().map(|l| l == Label::Feasible).collect())
+}
+
+/// Compares `surfaces` with the closed-form set and the exact largest
+/// feasible set on an `n × n` grid of the training boxes (speed × gap).
 pub fn compare_safe_sets(
     s: &AccScenario,
     surfaces: &[Hypersurface],
     n: usize,
-) -> Result<SafeSetComparison, HocbfError> {
+) -> Result<SafeSetComparison, AccFigureError> {
     let (f, lead) = (AccFeatures(s.lead_speed, s.headway), lead(s)?);
+    let grid: Vec<[f64; 2]> = (0..n * n)
+        .map(|k| {
+            let (i, j) = (k / n, k % n);
+            let v = s.speed[0] + (s.speed[1] - s.speed[0]) * (i as f64 + 0.5) / n as f64;
+            let z = s.gap[0] + (s.gap[1] - s.gap[0]) * (j as f64 + 0.5) / n as f64;
+            [v, z]
+        })
+        .collect();
+    let viable = viable(s, &grid)?;
     let mut c = SafeSetComparison {
         learned: 0,
         closed_form: 0,
         learned_outside: 0,
         closed_admitted: 0,
+        viable: 0,
+        viable_admitted: 0,
+        learned_not_viable: 0,
         grid: n * n,
     };
-    for i in 0..n {
-        for j in 0..n {
-            let v = s.speed[0] + (s.speed[1] - s.speed[0]) * (i as f64 + 0.5) / n as f64;
-            let z = s.gap[0] + (s.gap[1] - s.gap[0]) * (j as f64 + 0.5) / n as f64;
-            let x = [v, z];
-            let in_learned = z - s.headway * v >= 0.0 && learned_h(&f, &lead, surfaces, &x) >= 0.0;
-            let in_closed = s.braking_safe(&x) >= 0.0;
-            c.learned += usize::from(in_learned);
-            c.closed_form += usize::from(in_closed);
-            c.learned_outside += usize::from(in_learned && !in_closed);
-            c.closed_admitted += usize::from(in_learned && in_closed);
-        }
+    for (x, in_viable) in grid.iter().zip(viable) {
+        let in_learned = x[1] - s.headway * x[0] >= 0.0 && learned_h(&f, &lead, surfaces, x) >= 0.0;
+        let in_closed = s.braking_safe(x) >= 0.0;
+        c.learned += usize::from(in_learned);
+        c.closed_form += usize::from(in_closed);
+        c.learned_outside += usize::from(in_learned && !in_closed);
+        c.closed_admitted += usize::from(in_learned && in_closed);
+        c.viable += usize::from(in_viable);
+        c.viable_admitted += usize::from(in_learned && in_viable);
+        c.learned_not_viable += usize::from(in_learned && !in_viable);
     }
     Ok(c)
+}
+
+/// The smallest gap `z` in `[T v, z_max]` with `inside(z)`, for a set that
+/// is monotone in the gap (a larger gap is never worse), by bisection to
+/// 1 mm; `None` when even `z_max` is outside.
+fn smallest_gap(
+    z0: f64,
+    z_max: f64,
+    inside: &mut dyn FnMut(f64) -> Result<bool, AccFigureError>,
+) -> Result<Option<f64>, AccFigureError> {
+    if inside(z0)? {
+        return Ok(Some(z0));
+    }
+    if !inside(z_max)? {
+        return Ok(None);
+    }
+    let (mut lo, mut hi) = (z0, z_max);
+    while hi - lo > 1e-3 {
+        let mid = 0.5 * (lo + hi);
+        if inside(mid)? {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(Some(hi))
 }
 
 /// The boundaries in the `(v, z)` plane: the smallest gap with `b >= 0` and
@@ -169,6 +233,11 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
         dash: Dash::Dashed,
         ..Default::default()
     };
+    let mut exact = Series {
+        label: "exact largest feasible set (braking at the bound)".into(),
+        dash: Dash::DashDot,
+        ..Default::default()
+    };
     let mut headway = Series {
         label: "b = z - T v = 0".into(),
         dash: Dash::Dotted,
@@ -176,7 +245,8 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
     };
     for i in 0..n {
         let v = s.speed[0] + (s.speed[1] - s.speed[0]) * i as f64 / (n - 1) as f64;
-        // Smallest admitted gap at this speed, by bisection on the sign of H above b = 0.
+        // Smallest admitted gap at this speed, above b = 0: H is not monotone
+        // in the gap, so the learned curve is the first grid gap with H >= 0.
         let z0 = s.headway * v;
         let steps = 2000;
         let first = (0..=steps)
@@ -186,6 +256,11 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
             learned.t.push(v);
             learned.y.push(z);
         }
+        // The exact set is monotone in the gap (more gap only loosens the row).
+        if let Some(z) = smallest_gap(z0, z_max, &mut |z| Ok(viable(s, &[[v, z]])?[0]))? {
+            exact.t.push(v);
+            exact.y.push(z);
+        }
         let e = (v - s.lead_speed).max(0.0);
         closed.t.push(v);
         closed.y.push(z0 + e * e / (2.0 * s.force[0] * s.g));
@@ -194,13 +269,13 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
     }
     Ok(time_svg(&TimeFigure {
         title: format!(
-            "{}: the learned feasible set and the closed-form safe set (safe above each curve)",
+            "{}: the learned feasible set, the exact largest feasible set and the closed-form safe set (each above its curve)",
             s.name
         ),
         x_label: "follower speed v [m/s]".into(),
         panels: vec![TimePanel {
             y_label: "gap z [m]".into(),
-            series: vec![learned, closed, headway],
+            series: vec![learned, exact, closed, headway],
             ..Default::default()
         }],
         ..Default::default()
@@ -221,4 +296,7 @@ pub enum AccFigureError {
     /// The lead's barrier.
     #[error(transparent)]
     Hocbf(#[from] HocbfError),
+    /// The viability oracle.
+    #[error(transparent)]
+    Control(#[from] ControlError),
 }

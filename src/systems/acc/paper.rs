@@ -184,7 +184,7 @@ fn acc_figures(
             stem: "acc_safe_sets".into(),
             group: "acc".into(),
             caption: format!(
-                "ACC: the smallest admitted gap at each speed: the learned set (b >= 0 and every H >= 0), Ames et al.'s closed-form safe set with bounded braking, and b = 0. {}",
+                "ACC: the smallest admitted gap at each speed: the learned set (b >= 0 and every H >= 0), the exact largest feasible set, Ames et al.'s closed-form safe set with bounded braking, and b = 0. {}",
                 acc_sets_text(facts)
             ),
             svg: safe_set_svg(s, surfaces)?,
@@ -225,9 +225,12 @@ fn acc_learned_text(a: &AccFacts) -> String {
 fn acc_sets_text(a: &AccFacts) -> String {
     let c = &a.safe_sets;
     format!(
-        "On a {g} × {g} grid of the training box: {:.4} of the learned set ({} states) lies outside the closed-form safe set, and the learned set admits {:.4} of the closed-form set ({} states).",
-        c.outside_share(),
+        "On a {g} × {g} grid of the training box the learned set ({} states) admits {:.4} of the exact largest feasible set ({} states; the states from which braking at the bound keeps the headway row satisfiable, docs/method.md section 9.1) and {} states outside it; {:.4} of the learned set lies outside Ames et al.'s closed-form safe set, which it admits {:.4} of ({} states).",
         thousands(c.learned),
+        c.viable_share(),
+        thousands(c.viable),
+        c.learned_not_viable,
+        c.outside_share(),
         c.admitted_share(),
         thousands(c.closed_form),
         g = a.grid
@@ -243,6 +246,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
     let mut figures = Vec::new();
     let a = run_acc(ctx, &mut figures)?;
     let acc_ok = a.plain_infeasible_at.is_some() && a.learned_infeasible_at.is_none();
+    let kernel_ok = a.safe_sets.viable_share() >= 0.9 && a.safe_sets.learned_not_viable == 0;
     let extra_claims = vec![
         Claim::new(
             OURS,
@@ -264,6 +268,26 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
                 "with the learned row the QP still turned infeasible at t = {t:.1} s: the headway row asked for more braking than the bound from a state the learned set admits"
             ),
             (Some(_), None) => String::new(),
+        }),
+        Claim::new(
+            OURS,
+            "acc",
+            "ACC: the learned set holds at least 0.9 of the exact largest feasible set, and nothing outside it".into(),
+            "ours (docs/method.md, section 9.1)".into(),
+            format!(
+                "{:.4} of the exact largest feasible set admitted; {} grid states of the learned set outside it",
+                a.safe_sets.viable_share(),
+                a.safe_sets.learned_not_viable
+            ),
+            Some(Verdict::of_claim(kernel_ok)),
+            !kernel_ok,
+        )
+        .because(|| {
+            format!(
+                "the learned set admits {:.4} of the exact largest feasible set and {} grid states outside it",
+                a.safe_sets.viable_share(),
+                a.safe_sets.learned_not_viable
+            )
         }),
         Claim::new(
             OURS,

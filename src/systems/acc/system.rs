@@ -11,6 +11,7 @@ use feasible::learn::problem::Region;
 use feasible::scenario::{
     AppError, FirstQp, LearnedRows, Model, RunRecord, SimOptions, SystemScenario, TrainedModel,
     features_of, first_qps_of, label_values, no_run_options, rows_of, sample_values, typed_model,
+    viability_values,
 };
 use feasible::scenario::{Implied, SystemEntry};
 use feasible::systems::{model_file_features, model_text_system};
@@ -151,6 +152,11 @@ impl SystemScenario for AccScenario {
         let h = model.map(Model::hypersurfaces).unwrap_or_default();
         label_values(&self.learning()?, values, &h, horizon)
     }
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError> {
+        feasible::scenario::check_horizon(horizon)?;
+        let search = self.learn_settings()?.viability;
+        viability_values(&self.learning()?, values, horizon, &search)
+    }
     fn learn_settings(&self) -> Result<LearnSettings, AppError> {
         Ok(self.learning.clone().unwrap_or_default())
     }
@@ -194,14 +200,14 @@ impl SystemScenario for AccScenario {
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
         feasible::scenario::check_samples(samples)?;
-        let until = model.settings().test_until_admissible;
+        let settings = model.settings().clone();
         let model = self.acc_model(model)?;
         Ok(evaluate_with(
             &self.learning()?,
             &model.hypersurfaces(),
             samples,
             samples,
-            until,
+            &settings,
             seed,
         )?)
     }

@@ -20,7 +20,7 @@ use crate::paper::study::{
     PAPER_FEATURES, Study, combine_text, coverage_claim, features_name, features_phrase, file_stem,
     iteration_block, iteration_notes, keys, scaled, suffix, train_timed, yes_no,
 };
-use crate::paper::verdict::{fmt_rate, measured, shortfall_note};
+use crate::paper::verdict::{fmt_rate, measured, measured_or_dash, shortfall_note};
 use crate::plot::thousands;
 use crate::systems::car::run::{CarRunError, OVERTAKING_FILES};
 use crate::systems::car::{
@@ -488,6 +488,7 @@ fn studies_table(paper: &Study, default: &Study) -> Block {
             "generalization rate",
             "H >= 0 (gen.)",
             "coverage (ours)",
+            "kernel coverage (ours)",
             "training [s]",
         ],
         [paper, default]
@@ -504,6 +505,7 @@ fn studies_table(paper: &Study, default: &Study) -> Block {
                     measured(&e.generalization_rate).into(),
                     measured(&e.generalization_h_nonnegative).into(),
                     measured(&e.coverage).into(),
+                    measured_or_dash(&e.kernel_coverage).into(),
                     format!("{:.1}", s.train_seconds).into(),
                 ]
             })

@@ -238,6 +238,7 @@ impl DrivingTraining {
             test_until_admissible: false,
             // Dividing by 1 is exact, so unit scales are the raw features.
             feature_scale: (!unit).then(|| self.feature_scale.clone()),
+            ..LearnSettings::default()
         }
     }
 }

@@ -99,6 +99,16 @@ impl SystemScenario for DrivingScenario {
             horizon,
         )
     }
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError> {
+        crate::scenario::check_horizon(horizon)?;
+        let search = self.training.learn_settings().viability;
+        crate::scenario::viability_values(
+            &CarLearning::new(&car_with_model(self, None)),
+            values,
+            horizon,
+            &search,
+        )
+    }
     fn learn_settings(&self) -> Result<LearnSettings, AppError> {
         Ok(self.training.learn_settings())
     }
@@ -140,14 +150,14 @@ impl SystemScenario for DrivingScenario {
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
         crate::scenario::check_samples(samples)?;
-        let until = model.settings().test_until_admissible;
+        let settings = model.settings().clone();
         let model = self.car_model(model)?;
         Ok(evaluate_with(
             &CarLearning::new(&car_with_model(self, Some(model))),
             &model.hypersurfaces(),
             samples,
             samples,
-            until,
+            &settings,
             seed,
         )?)
     }

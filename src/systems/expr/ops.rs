@@ -47,6 +47,8 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
     fn sample_names(&self) -> Vec<String>;
     /// The label horizon of `[training]`.
     fn horizon(&self) -> Option<usize>;
+    /// Labels `values` with the viability oracle at `horizon` (default: the scenario's).
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError>;
     /// Feedback-training settings of the scenario.
     fn learn_settings(&self) -> &LearnSettings;
     /// Labels `values` (row-major states) at `horizon` (default: the
@@ -69,7 +71,7 @@ pub trait ExprOps: Send + Sync + std::fmt::Debug {
         &self,
         surfaces: &[Hypersurface],
         samples: usize,
-        until_admissible: bool,
+        settings: &LearnSettings,
         seed: u64,
     ) -> Result<Evaluation, AppError>;
     /// The closed loop from the start, with the rows of `surfaces` at every
@@ -133,6 +135,10 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         let t = self.training_or_err()?;
         label_values(&t.problem, values, surfaces, horizon)
     }
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError> {
+        let t = self.training_or_err()?;
+        crate::scenario::viability_values(&t.problem, values, horizon, &self.learning.viability)
+    }
 
     fn train(
         &self,
@@ -168,17 +174,12 @@ impl<const N: usize, const M: usize> ExprOps for Compiled<N, M> {
         &self,
         surfaces: &[Hypersurface],
         samples: usize,
-        until_admissible: bool,
+        settings: &LearnSettings,
         seed: u64,
     ) -> Result<Evaluation, AppError> {
         let t = self.training_or_err()?;
         Ok(evaluate_with(
-            &t.problem,
-            surfaces,
-            samples,
-            samples,
-            until_admissible,
-            seed,
+            &t.problem, surfaces, samples, samples, settings, seed,
         )?)
     }
 

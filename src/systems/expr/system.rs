@@ -113,6 +113,10 @@ impl SystemScenario for ExprScenario {
         };
         self.ops.label(values, horizon, &surfaces)
     }
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError> {
+        check_horizon(horizon)?;
+        self.ops.viability(values, horizon)
+    }
     fn learn_settings(&self) -> Result<LearnSettings, AppError> {
         Ok(self.ops.learn_settings().clone())
     }
@@ -140,12 +144,8 @@ impl SystemScenario for ExprScenario {
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
         check_samples(samples)?;
         let file = self.model(model)?;
-        self.ops.evaluate(
-            &file.hypersurfaces(),
-            samples,
-            file.settings.test_until_admissible,
-            seed,
-        )
+        self.ops
+            .evaluate(&file.hypersurfaces(), samples, &file.settings, seed)
     }
     fn simulate(&self, model: Option<&Model>, opts: &SimOptions) -> Result<RunRecord, AppError> {
         no_run_options(self, opts)?;

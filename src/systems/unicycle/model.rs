@@ -3,6 +3,7 @@
 //! generic feedback loop.
 
 use crate::learn::LearnSettings;
+use crate::learn::feedback::Positives;
 use crate::learn::feedback::Trained;
 use crate::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
 use crate::scenario::ScenarioError;
@@ -168,6 +169,32 @@ pub fn training_setup(
         .learn_settings()
         .unwrap_or_else(LearnSettings::table_one);
     Ok((setting, learn))
+}
+
+/// The learning settings `learn` of `scenario` (from [`training_setup`])
+/// for a run with `features`: unchanged when the file sets
+/// `[training.learning]` or the horizon is 1; otherwise oriented features
+/// learn their first fit from the viability oracle and stop at `eps = 1e-4`
+/// (`docs/method.md`, section 9.1). Measured on robot-irregular, training
+/// seeds 1–3: coverage 0.82 → 0.86–0.89, generalization `H >= 0` 0.985–0.990
+/// → 0.996–1.000, in-band rate at most 6e-5 on 150k states. The paper's
+/// features keep the paper's labels: with the oracle's their rate rose on
+/// two of three seeds (to 0.0024 and 4.1e-4).
+pub fn settings_for_features(
+    scenario: &Scenario,
+    features: RobotFeatures,
+    mut learn: LearnSettings,
+) -> LearnSettings {
+    let explicit = scenario
+        .training
+        .as_ref()
+        .is_some_and(|t| t.learning.is_some());
+    let horizon = scenario.training.as_ref().map_or(1, |t| t.horizon);
+    if !explicit && horizon > 1 && features == RobotFeatures::Oriented {
+        learn.positives = Positives::Viable;
+        learn.eps = 1e-4;
+    }
+    learn
 }
 
 /// The model file of a training run on `scenario`.

@@ -26,7 +26,7 @@ use crate::systems::unicycle::figures::{
 use crate::systems::unicycle::learning::RobotLearning;
 use crate::systems::unicycle::model::{
     RobotModel, constraint_for, load_model as load_robot_model, model_features, robot_model_file,
-    training_setup, uncovered,
+    settings_for_features, training_setup, uncovered,
 };
 use crate::systems::unicycle::montecarlo as mc;
 use crate::systems::unicycle::obstacle::RobotObstacle;
@@ -261,6 +261,12 @@ impl SystemScenario for Scenario {
         let (p, h) = self.problem(model, horizon)?;
         label_values(&p, values, &h, None)
     }
+    fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError> {
+        crate::scenario::check_horizon(horizon)?;
+        let (p, _) = self.problem(None, horizon)?;
+        let search = training_setup(self)?.1.viability;
+        crate::scenario::viability_values(&p, values, None, &search)
+    }
     fn learn_settings(&self) -> Result<LearnSettings, AppError> {
         Ok(training_setup(self)?.1)
     }
@@ -272,7 +278,6 @@ impl SystemScenario for Scenario {
         progress: Progress<'_>,
     ) -> Result<TrainedModel, AppError> {
         let (mut setting, default) = training_setup(self)?;
-        let learn = settings.unwrap_or(default);
         if let Some(key) = features {
             let f = RobotFeatures::from_key(key).ok_or_else(|| {
                 AppError::Input(format!(
@@ -294,6 +299,8 @@ impl SystemScenario for Scenario {
             }
             setting = setting.with_features(f);
         }
+        let learn =
+            settings.unwrap_or_else(|| settings_for_features(self, setting.features, default));
         let trained = train(&setting, &learn, seed, progress)?;
         Ok(TrainedModel {
             features: setting.features.key().to_owned(),
@@ -328,9 +335,9 @@ impl SystemScenario for Scenario {
     }
     fn evaluate(&self, model: &Model, samples: usize, seed: u64) -> Result<Evaluation, AppError> {
         crate::scenario::check_samples(samples)?;
-        let until = model.settings().test_until_admissible;
+        let settings = model.settings();
         let (p, h) = self.problem(Some(self.robot_model(model)?), None)?;
-        Ok(evaluate_with(&p, &h, samples, samples, until, seed)?)
+        Ok(evaluate_with(&p, &h, samples, samples, settings, seed)?)
     }
     fn takes_run_options(&self) -> bool {
         true

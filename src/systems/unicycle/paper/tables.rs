@@ -15,13 +15,16 @@ use crate::paper::study::{
     features_phrase, iteration_notes, scaled, suffix, train_timed,
 };
 use crate::paper::verdict::{
-    compare_rate, compare_share, interval_words, measured, rate_gap, share_gap, shortfall_note,
+    compare_rate, compare_share, interval_words, measured, measured_or_dash, rate_gap, share_gap,
+    shortfall_note,
 };
 use crate::plot::thousands;
 use crate::systems::unicycle::features::RobotFeatures;
 use crate::systems::unicycle::figures::training_scatter_with_boundary_svg;
 use crate::systems::unicycle::learning::RobotLearning;
-use crate::systems::unicycle::model::{robot_model_file, trained_constraint, training_setup};
+use crate::systems::unicycle::model::{
+    robot_model_file, settings_for_features, trained_constraint, training_setup,
+};
 use crate::systems::unicycle::run::TypeConstraint;
 use crate::systems::unicycle::scenario::Scenario;
 
@@ -81,6 +84,7 @@ pub(super) fn run_study(
     let opts = ctx.options;
     let (setting, learn) = training_setup(scenario)?;
     let setting = setting.with_features(features);
+    let learn = settings_for_features(scenario, features, learn);
     let mut learn: LearnSettings = scaled(learn, opts.quick);
     if opts.quick && setting.horizon > 1 {
         learn.max_iterations = learn.max_iterations.min(4);
@@ -336,10 +340,11 @@ fn study_note(study: &Study) -> Block {
     let features = RobotFeatures::from_key(&study.features);
     let e = &study.evaluation;
     para(format!(
-        "Features: {}: {}. Coverage {} (ours). Training {:.1} s. The bracketed test counts are the states drawn; the rate is over the admissible ones (column 4).",
+        "Features: {}: {}. Coverage {} (ours), kernel coverage {}. Training {:.1} s. The bracketed test counts are the states drawn; the rate is over the admissible ones (column 4).",
         features_name(&study.features),
         features.map_or(String::new(), features_formula),
         measured(&e.coverage),
+        measured_or_dash(&e.kernel_coverage),
         study.train_seconds
     ))
 }
@@ -418,6 +423,7 @@ pub(super) fn coverage_section(s: &TableStudies<'_>) -> Section {
                 cell(st.scenario.clone(), ""),
                 st.features.clone().into(),
                 measured(&e.coverage).into(),
+                measured_or_dash(&e.kernel_coverage).into(),
                 gap_cell(
                     measured(&e.in_band_rate),
                     rate_gap(p.test.0, e.in_band_rate.value),
@@ -450,6 +456,7 @@ pub(super) fn coverage_section(s: &TableStudies<'_>) -> Section {
                     "scenario",
                     "features",
                     "coverage",
+                    "kernel coverage",
                     "in-band rate",
                     "generalization rate",
                     "H >= 0 (gen.)",
@@ -459,7 +466,7 @@ pub(super) fn coverage_section(s: &TableStudies<'_>) -> Section {
                 rows,
             ),
             para(
-                "The rate counts only admissible states and the learned rows decide which states are admissible, so a conservative surface has a low rate and a low coverage; read the two together (docs/method.md, section 9). \"surfaces\" is the number of iterations run.",
+                "The rate counts only admissible states and the learned rows decide which states are admissible, so a conservative surface has a low rate and a low coverage; read the two together (docs/method.md, section 9). Coverage is of the states the plain QP keeps feasible for the horizon; kernel coverage is of the states from which some control sequence does (the viability oracle, section 9.1). \"surfaces\" is the number of iterations run.",
             ),
         ],
         ..Section::default()
