@@ -205,5 +205,5 @@ fn label_viability_on_the_command_line() {
         ],
         None,
     );
-    fails(&out, &["segment"], "a zero segment");
+    fails(&out, &["learning.viability.segment"], "a zero segment");
 }

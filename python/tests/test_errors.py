@@ -55,6 +55,8 @@ def test_scenario_field_errors_name_the_field(tmp_path):
 def test_bad_states(regular, states, match):
     with pytest.raises(ValueError, match=match):
         regular.label(states, 1)
+    with pytest.raises(ValueError, match=match):
+        regular.viability(states, 1)
 
 
 @pytest.mark.parametrize(
@@ -70,6 +72,9 @@ def test_bad_states(regular, states, match):
 def test_bad_label_arguments(regular, kwargs, match):
     with pytest.raises(ValueError, match=match):
         regular.label(np.zeros((1, 4)) + [-9, 0, 0, 1], **kwargs)
+    # The viability oracle checks its arguments alike.
+    with pytest.raises(ValueError, match=match):
+        regular.viability(np.zeros((1, 4)) + [-9, 0, 0, 1], **kwargs)
 
 
 def test_state_at_a_disk_centre_is_a_value_error(regular):

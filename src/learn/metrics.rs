@@ -3,8 +3,10 @@
 //! generalization (rate and `H >= 0` share), and coverage, our addition
 //! (among states feasible without learned rows, the share the learned rows
 //! admit: an `H` that admits nothing has rate 0 and coverage 0, so the two
-//! must be read together). Also the one-sided Wilson bound of the stop rule
-//! and the paper-layout tables.
+//! must be read together), and kernel coverage, the same share among the
+//! states the viability oracle admits ([`crate::core::viability`], section
+//! 9.1). Also the one-sided Wilson bound of the stop rule and the
+//! paper-layout tables.
 
 use serde::{Deserialize, Serialize};
 

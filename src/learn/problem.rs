@@ -340,6 +340,13 @@ pub fn with_witnesses<L, const N: usize, const M: usize>(
 where
     L: LearningProblem<N, M> + ?Sized,
 {
+    if plain.len() != samples.len() {
+        return Err(ControlError::Settings(format!(
+            "{} labels for {} samples",
+            plain.len(),
+            samples.len()
+        )));
+    }
     let horizon = horizon.unwrap_or_else(|| problem.horizon());
     check_horizon(horizon).map_err(ControlError::Settings)?;
     search.validate().map_err(ControlError::Settings)?;

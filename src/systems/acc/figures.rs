@@ -192,30 +192,40 @@ pub fn compare_safe_sets(
     Ok(c)
 }
 
-/// The smallest gap `z` in `[T v, z_max]` with `inside(z)`, for a set that
-/// is monotone in the gap (a larger gap is never worse), by bisection to
-/// 1 mm; `None` when even `z_max` is outside.
-fn smallest_gap(
-    z0: f64,
+/// The smallest gap in `[T v, z_max]` from which the state is viable, at
+/// each speed of `speeds` (`None` where even `z_max` is not): bisection to
+/// 1 mm on every speed at once, as viability is monotone in the gap (more
+/// gap only loosens the headway row).
+fn exact_boundary(
+    s: &AccScenario,
+    speeds: &[f64],
     z_max: f64,
-    inside: &mut dyn FnMut(f64) -> Result<bool, AccFigureError>,
-) -> Result<Option<f64>, AccFigureError> {
-    if inside(z0)? {
-        return Ok(Some(z0));
-    }
-    if !inside(z_max)? {
-        return Ok(None);
-    }
-    let (mut lo, mut hi) = (z0, z_max);
-    while hi - lo > 1e-3 {
-        let mid = 0.5 * (lo + hi);
-        if inside(mid)? {
-            hi = mid;
-        } else {
-            lo = mid;
+) -> Result<Vec<Option<f64>>, AccFigureError> {
+    let mut lo: Vec<f64> = speeds.iter().map(|v| s.headway * v).collect();
+    let mut hi = vec![z_max; speeds.len()];
+    let at = |zs: &[f64]| -> Result<Vec<bool>, AccFigureError> {
+        let xs: Vec<[f64; 2]> = speeds.iter().zip(zs).map(|(v, z)| [*v, *z]).collect();
+        viable(s, &xs)
+    };
+    let at_lo = at(&lo)?;
+    let at_hi = at(&hi)?;
+    while lo.iter().zip(&hi).any(|(l, h)| h - l > 1e-3) {
+        let mid: Vec<f64> = lo.iter().zip(&hi).map(|(l, h)| 0.5 * (l + h)).collect();
+        for (k, inside) in at(&mid)?.into_iter().enumerate() {
+            if inside {
+                hi[k] = mid[k];
+            } else {
+                lo[k] = mid[k];
+            }
         }
     }
-    Ok(Some(hi))
+    Ok((0..speeds.len())
+        .map(|k| match (at_lo[k], at_hi[k]) {
+            (true, _) => Some(s.headway * speeds[k]),
+            (false, true) => Some(hi[k]),
+            (false, false) => None,
+        })
+        .collect())
 }
 
 /// The boundaries in the `(v, z)` plane: the smallest gap with `b >= 0` and
@@ -243,8 +253,11 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
         dash: Dash::Dotted,
         ..Default::default()
     };
-    for i in 0..n {
-        let v = s.speed[0] + (s.speed[1] - s.speed[0]) * i as f64 / (n - 1) as f64;
+    let speeds: Vec<f64> = (0..n)
+        .map(|i| s.speed[0] + (s.speed[1] - s.speed[0]) * i as f64 / (n - 1) as f64)
+        .collect();
+    let boundary = exact_boundary(s, &speeds, z_max)?;
+    for (&v, exact_z) in speeds.iter().zip(boundary) {
         // Smallest admitted gap at this speed, above b = 0: H is not monotone
         // in the gap, so the learned curve is the first grid gap with H >= 0.
         let z0 = s.headway * v;
@@ -256,8 +269,7 @@ pub fn safe_set_svg(s: &AccScenario, surfaces: &[Hypersurface]) -> Result<String
             learned.t.push(v);
             learned.y.push(z);
         }
-        // The exact set is monotone in the gap (more gap only loosens the row).
-        if let Some(z) = smallest_gap(z0, z_max, &mut |z| Ok(viable(s, &[[v, z]])?[0]))? {
+        if let Some(z) = exact_z {
             exact.t.push(v);
             exact.y.push(z);
         }

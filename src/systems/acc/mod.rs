@@ -86,6 +86,9 @@ impl AccScenario {
         ck.interval("speed", s.speed)?;
         ck.interval("gap", s.gap)?;
         ck.interval("generalization_gap", s.generalization_gap)?;
+        if let Some(l) = &s.learning {
+            ck.learn_settings("learning", l)?;
+        }
         Ok(s)
     }
 

@@ -240,14 +240,13 @@ fn acc_sets_text(a: &AccFacts) -> String {
 // ---------------------------------------------------------------------------
 // Verdicts
 
-/// Trains and runs the ACC example; returns its section.
-fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
-    ctx.stage("ACC (adaptive cruise control: training and runs)");
-    let mut figures = Vec::new();
-    let a = run_acc(ctx, &mut figures)?;
+/// The ACC claims (ours): the plain QP fails and the learned row keeps it
+/// feasible; the learned set against the exact largest feasible set and
+/// against Ames et al.'s closed form.
+fn acc_claims(a: &AccFacts) -> Vec<Claim> {
     let acc_ok = a.plain_infeasible_at.is_some() && a.learned_infeasible_at.is_none();
     let kernel_ok = a.safe_sets.viable_share() >= 0.9 && a.safe_sets.learned_not_viable == 0;
-    let extra_claims = vec![
+    vec![
         Claim::new(
             OURS,
             "acc",
@@ -257,7 +256,7 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
                 "plain: {}; learned: {}",
                 a.plain_infeasible_at
                     .map_or("every QP feasible".into(), |t| format!("infeasible at t = {t:.1} s")),
-                acc_learned_text(&a)
+                acc_learned_text(a)
             ),
             Some(Verdict::of_claim(acc_ok)),
             !acc_ok,
@@ -302,7 +301,15 @@ fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
             None,
             false,
         ),
-    ];
+    ]
+}
+
+/// Trains and runs the ACC example; returns its section.
+fn experiments(ctx: &PaperContext<'_>) -> Result<Vec<Section>, ReportError> {
+    ctx.stage("ACC (adaptive cruise control: training and runs)");
+    let mut figures = Vec::new();
+    let a = run_acc(ctx, &mut figures)?;
+    let extra_claims = acc_claims(&a);
     let mut blocks = vec![
         heading(2, "acc", "Adaptive cruise control (ours, not in the paper)"),
         para(format!(
