@@ -214,10 +214,10 @@ struct LabelArgs {
     /// Learned constraint in the QP and in admissibility.
     #[arg(long)]
     constraint: Option<String>,
-    /// Label with the viability oracle instead of the QP's closed loop: 1 where
-    /// some control sequence holding input vertices keeps every hard row
-    /// satisfiable for the horizon, -1 where none was found (docs/method.md,
-    /// section 9.1). Not with --constraint.
+    /// Label with the viability oracle: 1 where the plain QP stays feasible for
+    /// the horizon or some control sequence holding input vertices keeps every
+    /// hard row satisfiable, -1 where neither (docs/method.md, section 9.1).
+    /// Not with --constraint.
     #[arg(long, conflicts_with = "constraint")]
     viability: bool,
     /// Label only the K-th of N contiguous shards of the input rows (1 <= K <= N), for

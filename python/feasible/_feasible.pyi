@@ -93,9 +93,9 @@ class Scenario:
         threads: Optional[int] = None,
     ) -> npt.NDArray[np.int8]:
         """Labels ``(n, k)`` states with the viability oracle (docs/method.md,
-        section 9.1): ``1`` where some control sequence holding input vertices keeps
-        every hard row satisfiable for ``horizon`` steps, ``-1`` where none was found,
-        ``0`` not admissible."""
+        section 9.1): ``1`` where the plain QP stays feasible for ``horizon`` steps or
+        some control sequence holding input vertices keeps every hard row satisfiable,
+        ``-1`` where neither, ``0`` not admissible."""
     def train(
         self,
         features: Optional[str] = None,

@@ -734,9 +734,10 @@ impl Scenario {
 
     /// Labels ``states`` (an ``(n, k)`` array in :attr:`sample_names` columns)
     /// with the viability oracle (docs/method.md, section 9.1) at ``horizon``
-    /// (default: the scenario's): ``1`` where some control sequence holding
-    /// input vertices keeps every hard row satisfiable for the horizon (a
-    /// witness was found), ``-1`` where none was, ``0`` not admissible.
+    /// (default: the scenario's): ``1`` where the plain QP stays feasible for
+    /// the horizon or some control sequence holding input vertices keeps every
+    /// hard row satisfiable (a witness), ``-1`` where neither, ``0`` not
+    /// admissible.
     /// Returns an ``int8`` array of length ``n``; ``threads`` sizes the pool.
     #[pyo3(signature = (states, horizon = None, threads = None))]
     fn viability<'py>(

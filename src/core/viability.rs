@@ -7,7 +7,9 @@
 //! controls do (the `N`-step viability kernel of the sampled-data loop). A
 //! learned set is judged by how much of it it covers.
 //!
-//! [`witness`] searches for such a sequence among the controls that hold one
+//! The oracle's label (`crate::learn::problem::viability_all`) is `+1`
+//! where the plain QP's own controls already are such a sequence, else where
+//! [`witness`] finds one. [`witness`] searches among the controls that hold one
 //! vertex of the input box for [`WitnessSearch::segment`] steps at a time
 //! (depth first, the lower vertex first, at most
 //! [`WitnessSearch::budget`] segments per state). Its answer is one-sided:

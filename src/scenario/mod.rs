@@ -129,9 +129,9 @@ pub trait SystemScenario: Send + Sync + Debug {
         model: Option<&Model>,
     ) -> Result<Vec<i8>, AppError>;
     /// Labels `values` as [`Self::label`] does, with the viability oracle
-    /// (`docs/method.md`, section 9.1) in place of the QP's closed loop: `1`
-    /// where some control sequence holding input vertices keeps every hard
-    /// row satisfiable for the horizon, `-1` where none was found, `0` not
+    /// (`docs/method.md`, section 9.1): `1` where the plain QP's closed loop
+    /// stays feasible for the horizon or some control sequence holding input
+    /// vertices keeps every hard row satisfiable, `-1` where neither, `0` not
     /// admissible. The search is the scenario's [`LearnSettings::viability`].
     fn viability(&self, values: &[f64], horizon: Option<usize>) -> Result<Vec<i8>, AppError>;
     /// The learning settings `train` uses.
