@@ -21,6 +21,7 @@
 //! after which the row only loosens, within the label horizon (section 9.1
 //! gives the argument).
 
+use crate::core::check::Fields;
 use crate::core::controller::{CbfQp, ControlError, InputBounds};
 use crate::core::plant::{Label, Plant, Scene, all_active, push_hard_rows};
 use crate::core::system::ControlAffine;
@@ -46,15 +47,20 @@ impl Default for WitnessSearch {
 }
 
 impl WitnessSearch {
-    /// Checks that both counts are at least 1.
+    /// Checks that both counts are at least 1, naming them `{table}segment`
+    /// and `{table}budget` through `ck` (the learning settings check them as
+    /// `viability.segment`, `viability.budget`).
+    pub fn check<E>(&self, ck: &Fields<'_, E>, table: &str) -> Result<(), E> {
+        ck.at_least(&format!("{table}segment"), self.segment, 1)?;
+        ck.at_least(&format!("{table}budget"), self.budget, 1)
+    }
+
+    /// [`Self::check`] with a message naming the field.
     pub fn validate(&self) -> Result<(), String> {
-        if self.segment == 0 {
-            return Err("segment: 0 steps, expected at least 1".into());
-        }
-        if self.budget == 0 {
-            return Err("budget: 0 segments, expected at least 1".into());
-        }
-        Ok(())
+        let ck = Fields::new(|field: &str, value, expected: &str| {
+            format!("viability search: {field} = {value}: expected {expected}")
+        });
+        self.check(&ck, "")
     }
 }
 

@@ -185,23 +185,6 @@ fn fresh_first<T>(fresh: Vec<T>, old: Vec<T>, train_n: usize, total: usize, shar
     out
 }
 
-/// [`Positives::Viable`]: the infeasible `labels` of `samples` (labelled
-/// without learned rows) whose state the viability oracle admits become
-/// feasible. Local, whatever the labeller: the oracle's search is no QP run.
-fn viable_positives<L, const N: usize, const M: usize>(
-    problem: &L,
-    samples: &[L::Sample],
-    labels: &mut Vec<Label>,
-    settings: &LearnSettings,
-) -> Result<(), LearnError>
-where
-    L: LearningProblem<N, M> + ?Sized,
-{
-    let plain = std::mem::take(labels);
-    *labels = with_witnesses(problem, samples, plain, None, &settings.viability)?;
-    Ok(())
-}
-
 /// Labels `samples` with `surfaces` and counts admissible and infeasible.
 fn label_counts<L, const N: usize, const M: usize>(
     problem: &L,
@@ -354,8 +337,11 @@ where
             label_counts(problem, &states, &current, None, via)?;
         let rate = Measured::new(infeasible, admissible).value;
         let first_fit_viable = current.is_empty() && settings.positives == Positives::Viable;
+        // Positives::Viable: the first fit's infeasible states that the
+        // viability oracle admits become feasible. Local, whatever the
+        // labeller: the oracle's search is no QP run.
         if first_fit_viable {
-            viable_positives(problem, &states, &mut labels, settings)?;
+            labels = with_witnesses(problem, &states, labels, None, &settings.viability)?;
         }
         let labelled: Vec<(L::Sample, i8)> = states
             .iter()
@@ -433,7 +419,7 @@ where
                 // whole batch is labelled, as its draw depends on the pool.
                 let mut labels = via.label_all(problem, &extra, &current, None)?;
                 if first_fit_viable {
-                    viable_positives(problem, &extra, &mut labels, settings)?;
+                    labels = with_witnesses(problem, &extra, labels, None, &settings.viability)?;
                 }
                 pool.extend(extra.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
             } else {
@@ -442,7 +428,7 @@ where
                 for chunk in extra.chunks(TOP_UP_CHUNK) {
                     let mut labels = via.label_all(problem, chunk, &current, None)?;
                     if first_fit_viable {
-                        viable_positives(problem, chunk, &mut labels, settings)?;
+                        labels = with_witnesses(problem, chunk, labels, None, &settings.viability)?;
                     }
                     pool.extend(chunk.iter().zip(&labels).map(|(z, l)| (*z, l.as_i8())));
                     if class_count(&pool, 1) >= needed && class_count(&pool, -1) >= needed {

@@ -199,23 +199,14 @@ where
     for batch in test.chunks(test_samples.max(1)) {
         test_plain.extend(via.label_all(problem, batch, &[], None)?);
     }
-    let mut feasible_plain = 0;
-    let mut covered = 0;
-    for (s, l) in test.iter().zip(&test_plain) {
-        if *l == Label::Feasible {
-            feasible_plain += 1;
-            if inside_surfaces(problem, s, surfaces) {
-                covered += 1;
-            }
-        }
-    }
+    let coverage = covered_share(problem, surfaces, &test, &test_plain);
     let kernel_coverage =
         kernel_coverage(problem, surfaces, &test, &test_plain, &settings.viability)?;
     Ok(Evaluation {
         in_band_rate,
         generalization_rate,
         generalization_h_nonnegative: Measured::new(gen_h_ok, gen_in_c),
-        coverage: Measured::new(covered, feasible_plain),
+        coverage,
         kernel_coverage,
     })
 }
@@ -241,17 +232,31 @@ where
         return Ok(None);
     }
     let labels = with_witnesses(problem, test, plain.to_vec(), None, search)?;
-    let mut viable = 0;
+    Ok(Some(covered_share(problem, surfaces, test, &labels)))
+}
+
+/// Among the states of `test` labelled feasible in `labels`, the share with
+/// every `H >= 0` of `surfaces` (coverage against the set the labels name).
+fn covered_share<L, const N: usize, const M: usize>(
+    problem: &L,
+    surfaces: &[Hypersurface],
+    test: &[L::Sample],
+    labels: &[Label],
+) -> Measured
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let mut feasible = 0;
     let mut covered = 0;
-    for (s, l) in test.iter().zip(&labels) {
+    for (s, l) in test.iter().zip(labels) {
         if *l == Label::Feasible {
-            viable += 1;
+            feasible += 1;
             if inside_surfaces(problem, s, surfaces) {
                 covered += 1;
             }
         }
     }
-    Ok(Some(Measured::new(covered, viable)))
+    Measured::new(covered, feasible)
 }
 
 /// One-sided Wilson upper bound of a binomial share `count / of` at `confidence`.

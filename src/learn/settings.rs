@@ -298,8 +298,7 @@ impl LearnSettings {
                 ck.positive(&format!("feature_scale[{i}]"), v)?;
             }
         }
-        ck.at_least("viability.segment", self.viability.segment, 1)?;
-        ck.at_least("viability.budget", self.viability.budget, 1)?;
+        self.viability.check(&ck, "viability.")?;
         self.svm.validate()?;
         Ok(())
     }
