@@ -207,3 +207,22 @@ fn label_viability_on_the_command_line() {
     );
     fails(&out, &["learning.viability.segment"], "a zero segment");
 }
+
+/// `learn_settings` reports what `train` uses with the scenario's own
+/// features: the oriented robot features at horizon 60 learn from viable
+/// positives, weighed twice, at `eps = 1e-4`; at horizon 1 (robot-regular) the file's
+/// settings are kept.
+#[test]
+fn robot_learn_settings_are_the_ones_train_uses() {
+    let learn = |name: &str| {
+        feasible::systems::load(name)
+            .expect("a built-in scenario")
+            .learn_settings()
+            .expect("settings")
+    };
+    let irregular = learn("robot-irregular");
+    assert_eq!(irregular.positives, Positives::Viable);
+    assert_eq!(irregular.svm.positive_weight, 2.0);
+    assert_eq!(irregular.eps, 1e-4);
+    assert_eq!(learn("robot-regular").positives, Positives::ClosedLoop);
+}

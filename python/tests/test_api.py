@@ -1,6 +1,8 @@
 """The Python API: arrays in and out, numbers that check against independent formulas."""
 
+import re
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -257,6 +259,9 @@ def test_car_model_rows_and_labels(tmp_path, cli, acc_model_file):
     assert {0, 1} <= set(got.tolist())  # H < 0 and H >= 0 both occur
     a, c = model.row(states, car)
     assert a.shape == (n, 1, 2) and c.shape == (n, 1)
+    # The row's gain is the scenario's [gains] p_h.
+    shipped = Path(__file__).resolve().parents[2] / "scenarios" / "overtaking.toml"
+    p_h = float(re.search(r"^p_h = ([0-9.eE+-]+)", shipped.read_text(), re.M).group(1))
     eps = 1e-6
     for s, ai, ci in zip(states, a[:, 0], c[:, 0]):
         u = rng.uniform(-0.2, 0.2), rng.uniform(-3, 3)
@@ -264,7 +269,7 @@ def test_car_model_rows_and_labels(tmp_path, cli, acc_model_file):
         # The sample moves with the ego car; the other car keeps its velocity.
         sdot = np.array([vv * np.cos(th) - vo, vv * np.sin(th), u[0], u[1], 0.0])
         hp, hm, h0 = model.h(np.array([s + eps * sdot, s - eps * sdot, s]), scenario=car)
-        want_row = (hp - hm) / (2 * eps) + 1.0 * h0  # p_h = 1 (scenarios/overtaking.toml)
+        want_row = (hp - hm) / (2 * eps) + p_h * h0
         assert ai @ np.array(u) + ci == pytest.approx(want_row, rel=1e-5, abs=1e-6)
 
 

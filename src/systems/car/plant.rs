@@ -318,7 +318,9 @@ mod tests {
     /// in the closed loop with `relax_on_conflict` it is relaxed on that step only.
     #[test]
     fn relax_on_conflict_relaxes_only_a_conflicting_learned_row() {
-        let sc = scenario();
+        // The row below is worked out for p_H = 1, whatever the shipped gain.
+        let mut sc = scenario();
+        sc.gains.p_h = 1.0;
         let obstacles = [other([60.0, 0.0], [16.0, 0.0])];
         let scene = Scene {
             obstacles: &obstacles,

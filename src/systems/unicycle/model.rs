@@ -174,10 +174,12 @@ pub fn training_setup(
 /// The learning settings `learn` of `scenario` (from [`training_setup`])
 /// for a run with `features`: unchanged when the file sets
 /// `[training.learning]` or the horizon is 1; otherwise oriented features
-/// learn their first fit from the viability oracle and stop at `eps = 1e-4`
-/// (`docs/method.md`, section 9.1). Measured on robot-irregular, training
-/// seeds 1–3: coverage 0.82 → 0.86–0.89, generalization `H >= 0` 0.985–0.990
-/// → 0.996–1.000, in-band rate at most 6e-5 on 150k states. The paper's
+/// learn their first fit from the viability oracle, weigh the feasible class
+/// twice in the SVM and stop at `eps = 1e-4` (`docs/method.md`, section
+/// 9.1). Measured on robot-irregular, training seeds 1–3: coverage 0.82 →
+/// 0.90, generalization `H >= 0` 0.985–0.990 → 0.999–1.000, in-band rate at
+/// most 6.4e-5 on 158k states, at the training time of the unweighted
+/// oracle labels (0.86–0.89 coverage). The paper's
 /// features keep the paper's labels: with the oracle's their rate rose on
 /// two of three seeds (to 0.0024 and 4.1e-4).
 pub fn settings_for_features(
@@ -192,6 +194,7 @@ pub fn settings_for_features(
     let horizon = scenario.training.as_ref().map_or(1, |t| t.horizon);
     if !explicit && horizon > 1 && features == RobotFeatures::Oriented {
         learn.positives = Positives::Viable;
+        learn.svm.positive_weight = 2.0;
         learn.eps = 1e-4;
     }
     learn

@@ -268,7 +268,9 @@ impl SystemScenario for Scenario {
         crate::scenario::viability_values(&p, values, None, &search)
     }
     fn learn_settings(&self) -> Result<LearnSettings, AppError> {
-        Ok(training_setup(self)?.1)
+        // What `train` uses with the scenario's own features.
+        let (setting, default) = training_setup(self)?;
+        Ok(settings_for_features(self, setting.features, default))
     }
     fn train(
         &self,
