@@ -132,9 +132,13 @@ impl RobotFeatures {
             Self::Polar | Self::Oriented => {
                 let d2 = dx * dx + dy * dy;
                 let d = d2.sqrt();
-                // β = atan2(-dy, -dx) points at the reference: dβ/dx = -dy/d², dβ/dy = dx/d².
-                let phi = s[2] - (-dy).atan2(-dx);
-                let (sp, cp) = phi.sin_cos();
+                // φ = θ - β, β = atan2(-dy, -dx) pointing at the reference (dβ/dx = -dy/d²,
+                // dβ/dy = dx/d²); cos φ and sin φ come from the unit vector (dx, dy)/d with
+                // no atan2, which cut robot-irregular training by 12 % (docs/method.md 9.1).
+                let (st, ct) = s[2].sin_cos();
+                let (ux, uy) = (dx / d, dy / d);
+                let cp = -(ux * ct + uy * st);
+                let sp = uy * ct - ux * st;
                 let dphi = [dy / d2, -dx / d2, 1.0, 0.0];
                 let k = POLAR_LENGTH_SCALE;
                 z[..4].copy_from_slice(&[k / d, cp, sp, s[3]]);
@@ -145,9 +149,15 @@ impl RobotFeatures {
                     [0.0, 0.0, 0.0, 1.0],
                 ]);
                 if *self == Self::Oriented {
-                    // nψ = n (atan2(dy, dx) - axis): d(nψ)/dx = -n dy/d², d(nψ)/dy = n dx/d².
+                    // nψ = n (atan2(dy, dx) - axis): d(nψ)/dx = -n dy/d², d(nψ)/dy = n dx/d²;
+                    // (cos nψ, sin nψ) is the n-th power of (cos ψ, sin ψ) as a complex number.
                     let n = f64::from(o.symmetry);
-                    let (spsi, cpsi) = (n * (dy.atan2(dx) - o.axis)).sin_cos();
+                    let (sa, ca) = o.axis.sin_cos();
+                    let (c1, s1) = (ux * ca + uy * sa, uy * ca - ux * sa);
+                    let (mut cpsi, mut spsi) = (1.0, 0.0);
+                    for _ in 0..o.symmetry {
+                        (cpsi, spsi) = (cpsi * c1 - spsi * s1, spsi * c1 + cpsi * s1);
+                    }
                     let dpsi = [-n * dy / d2, n * dx / d2];
                     z[4] = cpsi;
                     z[5] = spsi;
