@@ -117,6 +117,13 @@ fn opt_u64(obj: Option<&Bound<'_, PyAny>>, name: &str) -> PyResult<Option<u64>> 
     }
 }
 
+/// The `horizon` argument (`None`: the scenario's), with the library's check.
+fn horizon_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<usize>> {
+    let horizon = opt_u64(obj, "horizon")?.map(|h| usize::try_from(h).unwrap_or(usize::MAX));
+    feasible::api::check_horizon(horizon).map_err(py_err)?;
+    Ok(horizon)
+}
+
 // ---------------------------------------------------------------------------
 // Work off the GIL, interruptible
 
@@ -701,9 +708,7 @@ impl Scenario {
         executor: Option<&Bound<'py, PyAny>>,
         task_size: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i8>>> {
-        let horizon = opt_u64(horizon, "horizon")?;
-        feasible::api::check_horizon(horizon.map(|h| usize::try_from(h).unwrap_or(usize::MAX)))
-            .map_err(py_err)?;
+        let horizon = horizon_arg(horizon)?;
         let threads = opt_u64(threads, "threads")?;
         let task_size = cluster::task_size(task_size, executor.is_some())?;
         let model = self.model_arg(model)?;
@@ -719,7 +724,7 @@ impl Scenario {
                 executor,
                 array.as_any(),
                 values,
-                horizon.map(|h| h as usize),
+                horizon,
                 model.as_deref(),
                 threads,
                 task_size,
@@ -727,7 +732,7 @@ impl Scenario {
         }
         let scenario = self.inner.clone();
         let labels = run_blocking(py, threads, Sink::Quiet, move |_| {
-            scenario.label(values, horizon.map(|h| h as usize), model.as_deref())
+            scenario.label(values, horizon, model.as_deref())
         })?;
         Ok(PyArray1::from_vec(py, labels))
     }
@@ -747,16 +752,14 @@ impl Scenario {
         horizon: Option<&Bound<'py, PyAny>>,
         threads: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyArray1<i8>>> {
-        let horizon = opt_u64(horizon, "horizon")?;
-        feasible::api::check_horizon(horizon.map(|h| usize::try_from(h).unwrap_or(usize::MAX)))
-            .map_err(py_err)?;
+        let horizon = horizon_arg(horizon)?;
         let threads = opt_u64(threads, "threads")?;
         let names = self.names()?;
         let (array, _, _) = states_array(states, "states", &names, false)?;
         let values = slice_of(&array, "states")?;
         let scenario = self.inner.clone();
         let labels = run_blocking(py, threads, Sink::Quiet, move |_| {
-            scenario.viability(values, horizon.map(|h| h as usize))
+            scenario.viability(values, horizon)
         })?;
         Ok(PyArray1::from_vec(py, labels))
     }
