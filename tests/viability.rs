@@ -190,7 +190,7 @@ fn label_viability_on_the_command_line() {
     let bad = write(
         dir.path(),
         "bad.toml",
-        &ACC.replace("eps = 0.0001", "eps = 0.0001\nviability = { segment = 0 }"),
+        &ACC.replace("[learning]", "[learning]\nviability = { segment = 0 }"),
     );
     let out = run_in(
         dir.path(),
@@ -225,4 +225,46 @@ fn robot_learn_settings_are_the_ones_train_uses() {
     assert_eq!(irregular.svm.positive_weight, 2.0);
     assert_eq!(irregular.eps, 1e-4);
     assert_eq!(learn("robot-regular").positives, Positives::ClosedLoop);
+}
+
+/// The loop stops only with a confident rate, at its last iteration, or with
+/// nothing more to measure: an iteration that finds fewer than two infeasible
+/// states (too few to fit) while its 95 % bound is above `eps` draws more
+/// batches first. ACC with `p_H = 5`, replaced surfaces and `eps = 1e-4`,
+/// seed 4, had stopped at iteration 2 on 1 infeasible of 7,297 admissible
+/// states (bound 6.1e-4) and left 26 of 36,360 held-out states infeasible.
+#[test]
+fn training_stops_only_with_a_confident_rate() {
+    use feasible::learn::feedback::{Combine, train};
+    use feasible::learn::metrics::wilson_upper;
+    let mut s = acc();
+    s.p_h = Some(5.0);
+    let mut settings = s.learning.clone().expect("acc.toml has [learning]");
+    settings.combine = Combine::Replace;
+    settings.eps = 1e-4;
+    let problem = s.learning().expect("the ACC problem");
+    let trained = train(&problem, &settings, 4, &|_, _, _| {}).expect("trains");
+    let table = &trained.table;
+    let last = table.last().expect("one row at least");
+    let batch = settings.counts(last.iteration - 1).rate_samples;
+    let confident =
+        wilson_upper(last.infeasible, last.admissible, settings.confidence) < settings.eps;
+    let exhausted = last.sampled == batch * (1 + settings.top_up_batches);
+    assert!(
+        confident || exhausted || last.iteration == settings.max_iterations,
+        "stopped without confidence: {last:?}"
+    );
+    // The case itself: iteration 2 measured beyond its one batch, and found
+    // enough to fit a surface that the held-out states confirm.
+    assert!(table.len() > 2, "{table:?}");
+    assert!(
+        table[1].sampled > settings.counts(1).rate_samples,
+        "{:?}",
+        table[1]
+    );
+    let held_out = trained.evaluation.in_band_rate;
+    assert!(
+        wilson_upper(held_out.count, held_out.of, 0.95) < 2.0 * settings.eps,
+        "held-out {held_out:?}"
+    );
 }

@@ -19,7 +19,8 @@
 //!   are joined: a replacement reshapes the closed loop the labels follow and
 //!   was worse than its predecessor on one training seed of three.
 //! - **Top-up sampling**: a class short of the training counts is filled from
-//!   extra batches that feed the SVM only; the table's rate is the first batch's.
+//!   extra batches that feed the SVM only; the table's rate is the first batch's
+//!   (with the extra rate batches of the stop rule below).
 //!   No label is computed that the split cannot use: in sample order, once
 //!   the first batch fills the feasible class, a batch keeps only the states
 //!   whose first QP is infeasible (exact `-1` labels) and runs no trajectory
@@ -34,7 +35,9 @@
 //!   iteration's infeasible states ([`LearnSettings::fresh_negative_share`];
 //!   overtaking, where in sample order the old negatives were never drawn).
 //! - **Stop with confidence**: the one-sided Wilson bound of the rate below
-//!   `eps`; the last iteration only measures; the best measured surfaces win.
+//!   `eps`; a batch with too few infeasible states to fit but no confident
+//!   rate is measured on more batches before the loop stops; the last
+//!   iteration only measures; the best measured surfaces win.
 
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -118,6 +121,11 @@ where
 
 /// States labelled at a time by a top-up batch whose two classes are both short.
 const TOP_UP_CHUNK: usize = 16_384;
+
+/// Seed stream of the extra rate batches of an iteration that found fewer
+/// than two infeasible states without a confident rate (after the top-up
+/// batches' streams, `16 + batch`).
+const MORE_RATE_STREAM: u64 = 32;
 
 /// Progress callback: `(phase, done, total)`.
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
@@ -327,14 +335,36 @@ where
             k,
             settings.max_iterations + 1,
         );
-        let states = sample_many(
+        let mut states = sample_many(
             problem,
             counts.rate_samples,
             Region::Band,
             seed_for(seed, k, 1),
         );
-        let (mut labels, admissible, infeasible) =
+        let (mut labels, mut admissible, mut infeasible) =
             label_counts(problem, &states, &current, None, via)?;
+        // Fewer than two infeasible states cannot be fitted, but they do not
+        // show the rate is below eps either: measure on more batches until
+        // the bound holds or there is something to fit.
+        let mut more = 0;
+        while infeasible < 2
+            && more < settings.top_up_batches
+            && k + 1 < settings.max_iterations
+            && wilson_upper(infeasible, admissible, settings.confidence) >= settings.eps
+        {
+            more += 1;
+            let batch = sample_many(
+                problem,
+                counts.rate_samples,
+                Region::Band,
+                seed_for(seed, k, MORE_RATE_STREAM + more as u64),
+            );
+            let (batch_labels, a, i) = label_counts(problem, &batch, &current, None, via)?;
+            states.extend(batch);
+            labels.extend(batch_labels);
+            admissible += a;
+            infeasible += i;
+        }
         let rate = Measured::new(infeasible, admissible).value;
         let first_fit_viable = current.is_empty() && settings.positives == Positives::Viable;
         // Positives::Viable: the first fit's infeasible states that the

@@ -44,6 +44,9 @@ pub struct AccScenario {
     pub speed: [f64; 2],
     pub gap: [f64; 2],
     pub generalization_gap: [f64; 2],
+    /// Gain `p_H` of the learned row `dH/dt + p_H H >= 0` (default: 1).
+    #[serde(default)]
+    pub p_h: Option<f64>,
     pub learning: Option<LearnSettings>,
     /// Which closed-loop controller runs it (`[closed_loop] controller`).
     #[serde(default)]
@@ -86,6 +89,9 @@ impl AccScenario {
         ck.interval("speed", s.speed)?;
         ck.interval("gap", s.gap)?;
         ck.interval("generalization_gap", s.generalization_gap)?;
+        if let Some(p_h) = s.p_h {
+            ck.positive("p_h", p_h)?;
+        }
         if let Some(l) = &s.learning {
             ck.learn_settings("learning", l)?;
         }
@@ -105,7 +111,15 @@ impl AccScenario {
             ..Default::default()
         };
         let acc = Acc(m, self.drag, self.lead_speed);
-        ComposedPlant::new(acc, self.dt, qp).with_clf(SpeedError(self.desired_speed), self.clf_eps)
+        let mut plant = ComposedPlant::new(acc, self.dt, qp)
+            .with_clf(SpeedError(self.desired_speed), self.clf_eps);
+        plant.p_h = self.learned_gain();
+        plant
+    }
+
+    /// The gain `p_H` of the learned row (`p_h`, default 1).
+    pub fn learned_gain(&self) -> f64 {
+        self.p_h.unwrap_or(1.0)
     }
 
     /// The learning problem: `(v, z)` uniform in the training boxes; the lead

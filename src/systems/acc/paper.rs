@@ -10,7 +10,7 @@ use feasible::core::learned::Hypersurface;
 use feasible::core::plant::Learned;
 use feasible::core::simulate::Outcome;
 use feasible::core::simulate::Trajectory;
-use feasible::learn::model::{ModelMeta, model_file};
+use feasible::learn::model::model_file;
 use feasible::paper::section::{
     Block, Claim, Figure, OURS, PaperContext, PaperExperiments, ReportError, Section, Verdict,
     fact, heading, para,
@@ -23,8 +23,7 @@ use serde::Serialize;
 use super::figures::{
     AccFigureError, SafeSetComparison, acc_run_svg, compare_safe_sets, safe_set_svg,
 };
-use super::system::AccType;
-use super::{ACC_FEATURES, AccFeatures, AccScenario};
+use super::{AccFeatures, AccScenario};
 
 /// The ACC example: 1 console stage.
 pub const EXPERIMENTS: PaperExperiments = PaperExperiments {
@@ -80,23 +79,7 @@ fn run_acc(ctx: &PaperContext<'_>, figures: &mut Vec<Figure>) -> Result<AccFacts
     let plain = run(None)?;
     let settings = scaled(s.learning.clone().unwrap_or_default(), opts.quick);
     let (trained, train_seconds) = train_timed(&problem, &settings, opts)?;
-    let model = model_file(
-        ModelMeta {
-            scenario: s.name.clone(),
-            obstacle_type: AccType {
-                name: "lead car".into(),
-                headway: s.headway,
-                lead_speed: s.lead_speed,
-            },
-            reference: None,
-            features: ACC_FEATURES.map(String::from).to_vec(),
-            horizon: s.horizon,
-            seed: opts.seed,
-            p_h: 1.0,
-        },
-        &settings,
-        &trained,
-    );
+    let model = model_file(s.model_meta(opts.seed), &settings, &trained);
     folder.write("model_acc.json", model.to_json()?.as_bytes())?;
     let learned = Learned {
         features: problem.features,

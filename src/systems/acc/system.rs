@@ -115,6 +115,23 @@ pub fn acc_run(
 }
 
 impl AccScenario {
+    /// What a model file trained on this scenario from `seed` says of itself.
+    pub fn model_meta(&self, seed: u64) -> ModelMeta<AccType> {
+        ModelMeta {
+            scenario: self.name.clone(),
+            obstacle_type: AccType {
+                name: "lead car".into(),
+                headway: self.headway,
+                lead_speed: self.lead_speed,
+            },
+            reference: None,
+            features: ACC_FEATURES.map(String::from).to_vec(),
+            horizon: self.horizon,
+            seed,
+            p_h: self.learned_gain(),
+        }
+    }
+
     /// `model` checked to be an ACC model.
     fn acc_model<'a>(&self, model: &'a Model) -> Result<&'a Model, AppError> {
         typed_model::<AccType>(model, &self.needed()).map(|_| model)
@@ -179,19 +196,7 @@ impl SystemScenario for AccScenario {
         }
         let problem = self.learning()?;
         let trained = train(&problem, &learn, seed, progress)?;
-        let meta = ModelMeta {
-            scenario: self.name.clone(),
-            obstacle_type: AccType {
-                name: "lead car".into(),
-                headway: self.headway,
-                lead_speed: self.lead_speed,
-            },
-            reference: None,
-            features: ACC_FEATURES.map(String::from).to_vec(),
-            horizon: self.horizon,
-            seed,
-            p_h: 1.0,
-        };
+        let meta = self.model_meta(seed);
         Ok(TrainedModel {
             features: "acc".into(),
             model: Model::new(&ENTRY, model_file(meta, &learn, &trained)),
