@@ -213,6 +213,38 @@ where
     Ok((labels, admissible, infeasible))
 }
 
+/// The band states to draw so that, if none of them is infeasible, the
+/// Wilson bound of `infeasible` in `admissible` (of `sampled`) falls below
+/// `eps`: the admissible count the bound needs, over the admissible share
+/// so far (5 % more for the share's noise).
+fn states_for_bound(
+    infeasible: usize,
+    admissible: usize,
+    sampled: usize,
+    settings: &LearnSettings,
+) -> usize {
+    let holds = |n: usize| wilson_upper(infeasible, n, settings.confidence) < settings.eps;
+    // The bound falls with n: double to an n that holds, then bisect.
+    let (mut lo, mut hi) = (admissible.max(1), admissible.max(1) * 2);
+    while !holds(hi) {
+        if hi > usize::MAX / 4 {
+            return usize::MAX;
+        }
+        lo = hi;
+        hi *= 2;
+    }
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if holds(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    let share = admissible.max(1) as f64 / sampled.max(1) as f64;
+    (((hi - admissible) as f64 / share) * 1.05).ceil().max(1.0) as usize
+}
+
 /// Up to `n` band samples with `0 <= H(z) < width` for every surface
 /// (rejection sampling, at most `50 n` draws).
 fn boundary_samples<L, const N: usize, const M: usize>(
@@ -344,8 +376,10 @@ where
         let (mut labels, mut admissible, mut infeasible) =
             label_counts(problem, &states, &current, None, via)?;
         // Fewer than two infeasible states cannot be fitted, but they do not
-        // show the rate is below eps either: measure on more batches until
-        // the bound holds or there is something to fit.
+        // show the rate is below eps either: measure on more states until
+        // the bound holds or there is something to fit. Each extra batch is
+        // what the bound needs if it holds no infeasible state (at most one
+        // batch of the schedule), so a near miss costs a near-miss batch.
         let mut more = 0;
         while infeasible < 2
             && more < settings.top_up_batches
@@ -353,9 +387,11 @@ where
             && wilson_upper(infeasible, admissible, settings.confidence) >= settings.eps
         {
             more += 1;
+            let n = states_for_bound(infeasible, admissible, states.len(), settings)
+                .min(counts.rate_samples);
             let batch = sample_many(
                 problem,
-                counts.rate_samples,
+                n,
                 Region::Band,
                 seed_for(seed, k, MORE_RATE_STREAM + more as u64),
             );
@@ -687,6 +723,36 @@ mod tests {
         assert_eq!(tr.len(), 2 * 72);
         assert_eq!(te.len(), 2 * 18);
         assert!(tr[..72].iter().all(|s| s.1 == 1) && tr[72..].iter().all(|s| s.1 == -1));
+    }
+
+    /// With no infeasible state the one-sided Wilson bound is the closed form
+    /// `z² / (n + z²)`, so the admissible count it needs is
+    /// `floor(z² (1 - eps) / eps) + 1`; with one, the count found is the
+    /// smallest that holds. Drawn states scale by the admissible share.
+    #[test]
+    fn extra_rate_states_are_what_the_bound_needs() {
+        use crate::learn::metrics::standard_normal_quantile;
+        let settings = LearnSettings {
+            eps: 5e-5,
+            ..LearnSettings::default()
+        };
+        let z = standard_normal_quantile(settings.confidence);
+        let needed = (z * z * (1.0 - settings.eps) / settings.eps).floor() as usize + 1;
+        for admissible in [1, 7_318, 43_245] {
+            let extra = ((needed - admissible) as f64 * 1.05).ceil() as usize;
+            assert_eq!(
+                states_for_bound(0, admissible, admissible, &settings),
+                extra
+            );
+            // Half the states admissible: twice as many drawn.
+            let drawn = ((needed - admissible) as f64 * 2.0 * 1.05).ceil() as usize;
+            let got = states_for_bound(0, admissible, 2 * admissible, &settings);
+            assert!(got.abs_diff(drawn) <= 1, "{got} against {drawn}");
+        }
+        let holds = |n: usize| wilson_upper(1, n, settings.confidence) < settings.eps;
+        let extra = states_for_bound(1, 43_034, 43_034, &settings);
+        let least = 43_034 + (extra as f64 / 1.05).floor() as usize;
+        assert!(holds(least + 1) && !holds(least - 1), "{extra}");
     }
 
     #[test]
