@@ -154,6 +154,36 @@ fn oversized_inputs_name_the_limit() {
     );
 }
 
+/// A learned-row gain is refused where it would overshoot one step (ACC, as
+/// its headway gain `k`) or where the model file it writes could not be
+/// read back (expression systems), naming `p_h`.
+#[test]
+fn learned_row_gains_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let acc = std::fs::read_to_string("scenarios/acc.toml").unwrap();
+    let at = "generalization_gap = [120.0, 200.0]\n";
+    for (value, needle) in [
+        ("11.0", "at most 1 / dt"),
+        ("-1.0", "positive"),
+        ("nan", "finite"),
+    ] {
+        write(
+            d,
+            "acc.toml",
+            &acc.replace(at, &format!("{at}p_h = {value}\n")),
+        );
+        fails(&run(d, &["simulate", "acc.toml"]), &["`p_h`", needle]);
+    }
+    let di = std::fs::read_to_string("scenarios/double_integrator.toml").unwrap();
+    write(
+        d,
+        "di.toml",
+        &di.replacen("dt = 0.1", "dt = 0.1\np_h = 1e7", 1),
+    );
+    fails(&run(d, &["simulate", "di.toml"]), &["`p_h`", "at most 1e6"]);
+}
+
 #[test]
 fn destination_flag_is_checked_as_the_file_is() {
     let dir = tempfile::tempdir().unwrap();

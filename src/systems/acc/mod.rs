@@ -90,7 +90,11 @@ impl AccScenario {
         ck.interval("gap", s.gap)?;
         ck.interval("generalization_gap", s.generalization_gap)?;
         if let Some(p_h) = s.p_h {
+            // As k: the learned row's gain acts through one step too.
             ck.positive("p_h", p_h)?;
+            if s.dt * p_h > 1.0 {
+                return Err(ck.invalid("p_h", p_h, "at most 1 / dt"));
+            }
         }
         if let Some(l) = &s.learning {
             ck.learn_settings("learning", l)?;

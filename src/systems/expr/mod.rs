@@ -46,6 +46,7 @@ use crate::core::controller::{CbfQpSettings, InputBounds};
 use crate::core::expr::{Binding, Expr, ExprVector, MAX_STACK, Scope};
 use crate::core::learned::MAX_FEATURES;
 use crate::core::system::ControlAffine;
+use crate::learn::model::MAX_P_H;
 use crate::learn::problem::{BoxLearning, LearningProblem, SampleCondition};
 use crate::scenario::{Checker, ScenarioError, checker};
 use crate::systems::parse_toml;
@@ -523,6 +524,8 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         let mut plant: ExprPlant<N, M> = plant.with_goal_and_reference(reference);
         let p_h = spec.p_h.unwrap_or(1.0);
         ck.positive("p_h", p_h)?;
+        // A gain a model file could not be read back with is refused here.
+        ck.require(p_h <= MAX_P_H, "p_h", p_h, &format!("at most {MAX_P_H:e}"))?;
         plant.p_h = p_h;
 
         // The goal.
