@@ -249,9 +249,11 @@ fn training_stops_only_with_a_confident_rate() {
     let batch = settings.counts(last.iteration - 1).rate_samples;
     let confident =
         wilson_upper(last.infeasible, last.admissible, settings.confidence) < settings.eps;
-    let exhausted = last.sampled == batch * (1 + settings.top_up_batches);
+    // Extra batches are sized to the bound's need, so an iteration that ran
+    // out of them shows only as more states than its one batch.
+    let measured_more = last.infeasible < 2 && last.sampled > batch;
     assert!(
-        confident || exhausted || last.iteration == settings.max_iterations,
+        confident || measured_more || last.iteration == settings.max_iterations,
         "stopped without confidence: {last:?}"
     );
     // The case itself: iteration 2 measured beyond its one batch, and found
