@@ -141,8 +141,9 @@ struct TrainArgs {
     /// `relative`) is the paper's: dx, dy, theta, v for the robot, the relative position,
     /// velocity and heading for overtaking. Robot: `polar` (10/d, cos phi, sin phi, v;
     /// single-disk types), `oriented` (polar plus where the robot is around the type),
-    /// `bearing` (dx, dy, phi, v), `nearest` (about the type's nearest point). Overtaking:
-    /// `polar`, `closing`. Default: the scenario's `[training] features`, else the map that
+    /// `bearing` (dx, dy, phi, v), `nearest` (about the type's nearest point),
+    /// `oriented-quartic` (oriented and their pairwise products: H a quartic, one surface
+    /// refitted each iteration). Overtaking: `polar`, `closing`, `polar-quartic`. Default: the scenario's `[training] features`, else the map that
     /// measured best for the type: polar for a single disk, oriented for several, polar
     /// for overtaking.
     #[arg(long, value_parser = parse_features)]

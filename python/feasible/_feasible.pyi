@@ -107,8 +107,8 @@ class Scenario:
     ) -> "Model":
         """Feedback training from ``seed`` (``feasible train SCENARIO --seed SEED``).
         ``features``: ``"paper"``/``"relative"``, ``"polar"``, ``"bearing"``, ``"oriented"``,
-        ``"nearest"`` (robot); ``"paper"``/``"relative"``, ``"polar"``, ``"closing"``
-        (overtaking). ``progress``: print stages on stderr, or a callable
+        ``"nearest"``, ``"oriented-quartic"`` (robot); ``"paper"``/``"relative"``,
+        ``"polar"``, ``"closing"``, ``"polar-quartic"`` (overtaking). ``progress``: print stages on stderr, or a callable
         ``f(phase, done, total)``. With ``executor``, every labelling call of the loop
         runs on its workers (sampling and fits stay here): the same model file."""
     def evaluate(

@@ -769,8 +769,9 @@ impl Scenario {
     /// hypersurface ``H(z) >= 0`` and repeats until few sampled states fail.
     ///
     /// ``features`` picks the feature map: for a robot ``"paper"``/``"relative"``,
-    /// ``"polar"``, ``"bearing"``, ``"oriented"``, ``"nearest"``; for overtaking
-    /// ``"paper"``/``"relative"``, ``"polar"``, ``"closing"`` (default: the
+    /// ``"polar"``, ``"bearing"``, ``"oriented"``, ``"nearest"``,
+    /// ``"oriented-quartic"``; for overtaking ``"paper"``/``"relative"``,
+    /// ``"polar"``, ``"closing"``, ``"polar-quartic"`` (default: the
     /// scenario's ``[training] features``, else the measured best for the type).
     /// ``progress``: ``True`` prints one line per stage on ``sys.stderr``,
     /// ``False`` or ``None`` nothing, or a callable ``f(phase, done, total)``

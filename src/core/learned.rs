@@ -19,8 +19,67 @@ use crate::core::barrier::Row;
 use crate::core::controller::RowError;
 use crate::core::system::{ControlAffine, Scalar};
 
-/// The largest feature dimension `D` the hot path holds on the stack.
-pub const MAX_FEATURES: usize = 16;
+/// The largest feature dimension `D` the hot path holds on the stack: a
+/// quartic map ([`quartic_dim`]) of up to 7 base features.
+pub const MAX_FEATURES: usize = 35;
+
+/// Dimension of a quartic map over `d` base features: the `d` features and
+/// their `d (d + 1) / 2` pairwise products `z_i z_j` (`i <= j`).
+///
+/// The SVM's degree-2 kernel on these numbers makes `H` a quadratic in them,
+/// that is, a general polynomial of degree 4 in the base features
+/// (`docs/method.md`, section 9.1), while the model file, the learned row and
+/// its cost per QP keep the form `zᵀ Q z + qᵀ z + c` of this module.
+pub const fn quartic_dim(d: usize) -> usize {
+    d + d * (d + 1) / 2
+}
+
+/// Appends to the `d` base features in `z[..d]` their pairwise products
+/// `z_i z_j` (`i <= j`, row by row), into `z[d..quartic_dim(d)]`; for any
+/// scalar, so maps differentiated by [`forward_jacobian`] lift the same way.
+pub fn lift_to_quartic<S: Scalar>(z: &mut [S], d: usize) {
+    let mut k = d;
+    for i in 0..d {
+        for j in i..d {
+            z[k] = z[i] * z[j];
+            k += 1;
+        }
+    }
+}
+
+/// [`lift_to_quartic`] with the Jacobian: row `k` of the product `z_i z_j`
+/// is `z_i ∂z_j + z_j ∂z_i` (the product rule on the base rows `jac[..d]`).
+pub fn lift_to_quartic_jacobian<const N: usize>(z: &mut [f64], jac: &mut [[f64; N]], d: usize) {
+    let mut k = d;
+    for i in 0..d {
+        for j in i..d {
+            z[k] = z[i] * z[j];
+            jac[k] = std::array::from_fn(|c| z[i] * jac[j][c] + z[j] * jac[i][c]);
+            k += 1;
+        }
+    }
+}
+
+/// The names of a quartic map over `base`: the base names, then `a*b` for
+/// each product, in the order of [`lift_to_quartic`].
+pub fn quartic_names(base: &[&str]) -> Vec<String> {
+    let mut names: Vec<String> = base.iter().map(|n| (*n).to_owned()).collect();
+    for (i, a) in base.iter().enumerate() {
+        for b in &base[i..] {
+            names.push(format!("{a}*{b}"));
+        }
+    }
+    names
+}
+
+/// [`quartic_names`] as `'static` strings, for a map's `static` name list
+/// (a `LazyLock`): the strings are leaked, so call it once per map.
+pub fn static_quartic_names(base: &[&str]) -> Vec<&'static str> {
+    quartic_names(base)
+        .into_iter()
+        .map(|n| &*Box::leak(n.into_boxed_str()))
+        .collect()
+}
 
 /// Features `z = φ(x, t; o) ∈ R^D` of a state relative to an obstacle of type `O`.
 pub trait FeatureMap<const N: usize, O>: Sync {
@@ -406,6 +465,71 @@ mod tests {
                 "{got} vs {want}"
             );
         }
+    }
+
+    /// The lifted Jacobian equals forward-mode differentiation of the lifted
+    /// values (exact to rounding), and the names follow the values' order.
+    #[test]
+    fn quartic_lift_matches_its_derivative() {
+        struct Base;
+        impl FeatureMap<2, ()> for Base {
+            fn dim(&self) -> usize {
+                quartic_dim(3)
+            }
+            fn names(&self) -> Vec<String> {
+                quartic_names(&["a", "b", "c"])
+            }
+            fn eval<S: Scalar>(&self, x: &[S; 2], t: S, _o: &(), z: &mut [S]) {
+                z[0] = x[0].sin() * x[1];
+                z[1] = (x[0] * x[1] + t).exp();
+                z[2] = x[1].recip();
+                lift_to_quartic(z, 3);
+            }
+        }
+        let (x, t) = ([0.7, -1.3], 0.2);
+        let d = quartic_dim(3);
+        assert_eq!(d, 9);
+        let (mut z, mut jx, mut jt) = (
+            [0.0; MAX_FEATURES],
+            [[0.0; 2]; MAX_FEATURES],
+            [0.0; MAX_FEATURES],
+        );
+        forward_jacobian(&Base, &x, t, &(), &mut z, &mut jx, &mut jt);
+        // The base rows in closed form, then the lift.
+        let (sa, ca) = f64::sin_cos(x[0]);
+        let e = (x[0] * x[1] + t).exp();
+        let mut zl = [0.0; MAX_FEATURES];
+        let mut jl = [[0.0; 2]; MAX_FEATURES];
+        zl[..3].copy_from_slice(&[sa * x[1], e, 1.0 / x[1]]);
+        jl[..3].copy_from_slice(&[
+            [ca * x[1], sa],
+            [x[1] * e, x[0] * e],
+            [0.0, -1.0 / (x[1] * x[1])],
+        ]);
+        lift_to_quartic_jacobian(&mut zl, &mut jl, 3);
+        for k in 0..d {
+            assert!(
+                (z[k] - zl[k]).abs() <= 1e-14 * (1.0 + zl[k].abs()),
+                "z[{k}]"
+            );
+            for c in 0..2 {
+                let (got, want) = (jl[k][c], jx[k][c]);
+                assert!(
+                    (got - want).abs() <= 1e-13 * (1.0 + want.abs()),
+                    "J[{k}][{c}]: {got} vs {want}"
+                );
+            }
+        }
+        assert_eq!(zl[3], zl[0] * zl[0]);
+        assert_eq!(zl[4], zl[0] * zl[1]);
+        assert_eq!(zl[8], zl[2] * zl[2]);
+        let names = Base.names();
+        assert_eq!(names.len(), d);
+        assert_eq!(
+            (names[3].as_str(), names[4].as_str(), names[8].as_str()),
+            ("a*a", "a*b", "c*c")
+        );
+        assert!(quartic_dim(7) <= MAX_FEATURES);
     }
 
     #[test]

@@ -34,6 +34,11 @@
 //!   shuffled with a share of the infeasible slots reserved for this
 //!   iteration's infeasible states ([`LearnSettings::fresh_negative_share`];
 //!   overtaking, where in sample order the old negatives were never drawn).
+//! - **Refitting against the outside** ([`LearnSettings::outside_negative_share`],
+//!   off by default): a replacing surface also sees, as infeasible, sampled
+//!   states outside the current set, so that it keeps out what it replaces
+//!   kept out while it carves the new pockets, with one learned row in the QP
+//!   (the quartic features, where joined rows conflict).
 //! - **Stop with confidence**: the one-sided Wilson bound of the rate below
 //!   `eps`; a batch with too few infeasible states to fit but no confident
 //!   rate is measured on more batches before the loop stops; the last
@@ -154,6 +159,40 @@ fn balanced_split<S: Copy>(
         te.extend(class[train_per..per_class].iter().map(|s| (*s, label)));
     }
     (tr, te)
+}
+
+/// The states of `pool` outside the current set (label 0 with some
+/// `H_k < 0`), in pool order, as many as fill the infeasible class up to
+/// `share` of its `needed` slots after `fresh` infeasible states
+/// ([`LearnSettings::outside_negative_share`]). They were never labelled:
+/// a replacement that admits them again has lost what it replaces.
+fn outside_negatives<L, const N: usize, const M: usize>(
+    problem: &L,
+    pool: &[(L::Sample, i8)],
+    current: &[Hypersurface],
+    share: f64,
+    needed: usize,
+    fresh: usize,
+) -> Vec<L::Sample>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let want = ((needed as f64) * share).floor() as usize;
+    let take = want.saturating_sub(fresh);
+    if take == 0 || current.is_empty() {
+        return Vec::new();
+    }
+    let d = problem.features().dim();
+    let mut z = [0.0; MAX_FEATURES];
+    pool.iter()
+        .filter(|(_, label)| *label == 0)
+        .filter(|(s, _)| {
+            sample_features(problem, s, &mut z[..d]);
+            current.iter().any(|h| h.value(&z[..d]) < 0.0)
+        })
+        .map(|(s, _)| *s)
+        .take(take)
+        .collect()
 }
 
 fn shuffle<T, R: Rng>(v: &mut [T], rng: &mut R) {
@@ -536,6 +575,14 @@ where
             let mut pos: Vec<L::Sample> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
             shuffle(&mut pos, &mut rng);
             let mut fresh = new_negatives.clone();
+            fresh.extend(outside_negatives(
+                problem,
+                &pool,
+                &current,
+                settings.outside_negative_share,
+                needed,
+                fresh.len(),
+            ));
             shuffle(&mut fresh, &mut rng);
             let mut old = if settings.keep_negatives {
                 kept_negatives.clone()
@@ -565,13 +612,23 @@ where
             };
             balanced_split(&pos, &neg, counts.train, counts.accuracy)
         } else {
+            // This iteration's infeasible states, then the states outside the
+            // current set, then the earlier batches' infeasible states.
+            let mut neg: Vec<L::Sample> = pool.iter().filter(|s| s.1 == -1).map(|s| s.0).collect();
+            neg.extend(outside_negatives(
+                problem,
+                &pool,
+                &current,
+                settings.outside_negative_share,
+                needed,
+                neg.len(),
+            ));
             if settings.keep_negatives {
                 for earlier in &all_samples[..all_samples.len() - 1] {
-                    pool.extend(earlier.iter().filter(|s| s.1 == -1).copied());
+                    neg.extend(earlier.iter().filter(|s| s.1 == -1).map(|s| s.0));
                 }
             }
             let pos: Vec<L::Sample> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
-            let neg: Vec<L::Sample> = pool.iter().filter(|s| s.1 == -1).map(|s| s.0).collect();
             balanced_split(&pos, &neg, counts.train, counts.accuracy)
         };
         let mut x = Vec::with_capacity(tr.len() * d);
@@ -696,6 +753,43 @@ mod tests {
         assert!(negatives > 0);
     }
 
+    /// `outside_negatives` returns, in pool order, the unlabelled states that
+    /// some current surface excludes, as many as the share leaves after the
+    /// fresh negatives, and nothing without a share or a surface.
+    #[test]
+    fn outside_negatives_are_the_states_the_set_excludes() {
+        let scenario = Scenario::load("robot-irregular").unwrap();
+        let (setting, _) = training_setup(&scenario).unwrap();
+        let d = setting.features().dim();
+        // H = v - 1 (v is the oriented features' fourth): the set is v >= 1.
+        let mut q = vec![0.0; d];
+        q[3] = 1.0;
+        let surface = Hypersurface::new(vec![vec![0.0; d]; d], q, -1.0).unwrap();
+        let states = sample_many(&setting, 400, Region::Band, 11);
+        let labels = [0i8, 1, -1, 0];
+        let pool: Vec<([f64; 4], i8)> = states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (*s, labels[i % 4]))
+            .collect();
+        let want: Vec<[f64; 4]> = pool
+            .iter()
+            .filter(|(s, l)| *l == 0 && s[3] < 1.0)
+            .map(|(s, _)| *s)
+            .collect();
+        assert!(want.len() > 60, "{}", want.len());
+        let current = std::slice::from_ref(&surface);
+        // All of them fit in 0.5 of 400 slots after 10 fresh ones.
+        let all = outside_negatives(&setting, &pool, current, 0.5, 400, 10);
+        assert_eq!(all, want);
+        // 0.25 of 200 slots after 10 fresh: the first 40.
+        let some = outside_negatives(&setting, &pool, current, 0.25, 200, 10);
+        assert_eq!(some, want[..40]);
+        assert!(outside_negatives(&setting, &pool, current, 0.0, 400, 0).is_empty());
+        assert!(outside_negatives(&setting, &pool, &[], 0.5, 400, 0).is_empty());
+        assert!(outside_negatives(&setting, &pool, current, 0.1, 400, 40).is_empty());
+    }
+
     /// `fresh_first` gives each of the SVM and held-out parts its share of fresh negatives.
     #[test]
     fn fresh_negatives_take_their_share() {
@@ -773,11 +867,18 @@ mod tests {
                 .to_string()
                 .contains("fresh_negative_share")
         );
+        for v in [-0.5, 1.5, f64::NAN, f64::INFINITY] {
+            let mut s = LearnSettings::table_one();
+            s.outside_negative_share = v;
+            let err = s.validate().unwrap_err().to_string();
+            assert!(err.contains("outside_negative_share"), "{v}: {err}");
+        }
         // Defaults are not written into model files (robot files keep their layout).
         let json = serde_json::to_value(LearnSettings::table_one()).unwrap();
         for key in [
             "shuffle",
             "fresh_negative_share",
+            "outside_negative_share",
             "test_until_admissible",
             "feature_scale",
         ] {

@@ -131,6 +131,16 @@ pub struct LearnSettings {
     /// drawn from the earlier ones (default: 0, all shuffled together).
     #[serde(skip_serializing_if = "is_zero")]
     pub fresh_negative_share: f64,
+    /// Share of the infeasible class of the SVM and held-out sets filled,
+    /// after this iteration's infeasible states, with sampled states outside
+    /// the current set (some `H_k < 0`), up to this share of the class
+    /// (default: 0, none). With [`Combine::Replace`] it keeps a replacement
+    /// from admitting again what the surface it replaces kept out, so one
+    /// row, refitted each iteration, carves the new pockets without a second
+    /// row to conflict with: with the quartic features on the irregular pair,
+    /// share 0.5 (`docs/method.md`, section 9.1).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub outside_negative_share: f64,
     /// Draw the in-band test until it holds `test_samples` admissible states
     /// (default: true; false draws `test_samples` states once).
     #[serde(default = "yes", skip_serializing_if = "is_true")]
@@ -195,6 +205,7 @@ impl LearnSettings {
             boundary_horizon: 1,
             shuffle: false,
             fresh_negative_share: 0.0,
+            outside_negative_share: 0.0,
             test_until_admissible: true,
             feature_scale: None,
             positives: Positives::ClosedLoop,
@@ -293,6 +304,7 @@ impl LearnSettings {
         ck.share("boundary_share", self.boundary_share)?;
         ck.positive("boundary_width", self.boundary_width)?;
         ck.share("fresh_negative_share", self.fresh_negative_share)?;
+        ck.share("outside_negative_share", self.outside_negative_share)?;
         if let Some(scale) = &self.feature_scale {
             for (i, &v) in scale.iter().enumerate() {
                 ck.positive(&format!("feature_scale[{i}]"), v)?;

@@ -7,7 +7,7 @@
 
 use crate::core::barrier::{Row, wrap_angle};
 use crate::core::controller::RowError;
-use crate::core::learned::{FeatureMap, Hypersurface};
+use crate::core::learned::{FeatureMap, Hypersurface, lift_to_quartic, static_quartic_names};
 use crate::core::system::Scalar;
 use crate::systems::car::rows::{ConstantVelocity, ObstacleState};
 use crate::systems::unicycle::RobotState;
@@ -53,7 +53,19 @@ pub enum CarFeatures {
     /// within the horizon" is one half-space of `z` at every distance, and a
     /// state far behind at a given closing rate looks like a near one.
     Closing,
+    /// The [`Self::Polar`] features and their 28 pairwise products
+    /// ([`crate::core::learned::lift_to_quartic`]), so that `H` is a quartic in
+    /// the polar features. An option (`features = "polar-quartic"`): with a
+    /// single surface refitted each iteration against the states outside the
+    /// current set it covers more of the feasible states than the default and
+    /// starts the run closer to `H >= 0` (`docs/method.md`, section 9.1).
+    #[serde(rename = "polar-quartic")]
+    PolarQuartic,
 }
+
+/// The names of [`CarFeatures::PolarQuartic`], built once.
+static CAR_POLAR_QUARTIC_NAMES: std::sync::LazyLock<Vec<&'static str>> =
+    std::sync::LazyLock::new(|| static_quartic_names(&CAR_POLAR_NAMES));
 
 /// The feature names of [`CarFeatures::Relative`] (the model file's `features`).
 pub const CAR_FEATURE_NAMES: [&str; FEATURES] =
@@ -84,7 +96,12 @@ pub const CAR_POLAR_NAMES: [&str; 7] = [
 
 impl CarFeatures {
     /// Every map.
-    pub const ALL: [CarFeatures; 3] = [Self::Relative, Self::Polar, Self::Closing];
+    pub const ALL: [CarFeatures; 4] = [
+        Self::Relative,
+        Self::Polar,
+        Self::Closing,
+        Self::PolarQuartic,
+    ];
 
     /// Feature names, in order.
     pub fn names(&self) -> &'static [&'static str] {
@@ -92,6 +109,7 @@ impl CarFeatures {
             Self::Relative => &CAR_FEATURE_NAMES,
             Self::Polar => &CAR_POLAR_NAMES,
             Self::Closing => &CAR_CLOSING_NAMES,
+            Self::PolarQuartic => &CAR_POLAR_QUARTIC_NAMES,
         }
     }
 
@@ -101,6 +119,7 @@ impl CarFeatures {
             Self::Relative => "relative",
             Self::Polar => "polar",
             Self::Closing => "closing",
+            Self::PolarQuartic => "polar-quartic",
         }
     }
 
@@ -158,7 +177,7 @@ impl FeatureMap<4, MovingDisk> for CarFeatures {
                 z[3] = wy;
                 z[4] = theta;
             }
-            Self::Polar => {
+            Self::Polar | Self::PolarQuartic => {
                 let d = (dx * dx + dy * dy).sqrt();
                 // ψ: the direction from the ego to the other car.
                 z[0] = d.recip() * 10.0;
@@ -168,6 +187,9 @@ impl FeatureMap<4, MovingDisk> for CarFeatures {
                 z[4] = wy * 0.1;
                 z[5] = x[1] * 0.25;
                 z[6] = theta;
+                if *self == Self::PolarQuartic {
+                    lift_to_quartic(z, CAR_POLAR_NAMES.len());
+                }
             }
             Self::Closing => {
                 let d = (dx * dx + dy * dy).sqrt();
@@ -186,7 +208,7 @@ impl FeatureMap<4, MovingDisk> for CarFeatures {
     fn features(&self, x: &[f64; 4], t: f64, o: &MovingDisk, z: &mut [f64]) {
         match self {
             Self::Relative => z[..FEATURES].copy_from_slice(&features(x, &o.at(t))),
-            Self::Polar | Self::Closing => self.eval(x, t, o, z),
+            Self::Polar | Self::Closing | Self::PolarQuartic => self.eval(x, t, o, z),
         }
     }
 }

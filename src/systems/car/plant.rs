@@ -155,9 +155,11 @@ impl Plant<4, 2> for CarPlant {
         let p_h = self.scenario.gains.p_h;
         match features {
             CarFeatures::Relative => learned_rows(surfaces, x, &o.at(t), p_h, emit),
-            CarFeatures::Polar | CarFeatures::Closing => crate::core::learned::learned_rows(
-                &Unicycle, features, surfaces, x, t, o, p_h, emit,
-            ),
+            CarFeatures::Polar | CarFeatures::Closing | CarFeatures::PolarQuartic => {
+                crate::core::learned::learned_rows(
+                    &Unicycle, features, surfaces, x, t, o, p_h, emit,
+                )
+            }
         }
     }
     fn clearance(&self, o: &MovingDisk, x: &[f64; 4], t: f64) -> f64 {
@@ -253,7 +255,7 @@ mod tests {
                 let (row, value) =
                     learned::learned_row(&Unicycle, &map, &h, &s, t, &o, 1.0).unwrap();
                 let at = |dt: f64| {
-                    let mut z = [0.0; 8];
+                    let mut z = [0.0; crate::core::learned::MAX_FEATURES];
                     FeatureMap::features(
                         &map,
                         &unicycle_exact_step(&s, &u, dt),

@@ -185,6 +185,12 @@ pub struct DrivingTraining {
     /// infeasible states shuffled together).
     #[serde(default)]
     pub fresh_negative_share: f64,
+    /// Share of the infeasible class filled, after this iteration's
+    /// infeasible states, with sampled states outside the current set, which
+    /// a replacing surface must keep out too (default: 0;
+    /// [`LearnSettings::outside_negative_share`]).
+    #[serde(default)]
+    pub outside_negative_share: f64,
     /// How each new surface combines with the earlier ones: `replace` (the
     /// new one alone, the paper's wording; default) or `join` (keep every
     /// surface, one learned row each, admissible where every `H_k >= 0`).
@@ -235,6 +241,7 @@ impl DrivingTraining {
             boundary_horizon: 1,
             shuffle: true,
             fresh_negative_share: self.fresh_negative_share,
+            outside_negative_share: self.outside_negative_share,
             test_until_admissible: false,
             // Dividing by 1 is exact, so unit scales are the raw features.
             feature_scale: (!unit).then(|| self.feature_scale.clone()),
@@ -514,6 +521,12 @@ mod tests {
         bad.training.fresh_negative_share = 1.5;
         let err = bad.validate().unwrap_err().to_string();
         assert!(err.contains("training.fresh_negative_share"), "{err}");
+        for v in [-0.1, 1.5, f64::NAN] {
+            let mut bad = sc.clone();
+            bad.training.outside_negative_share = v;
+            let err = bad.validate().unwrap_err().to_string();
+            assert!(err.contains("training.outside_negative_share"), "{err}");
+        }
         let mut bad = sc.clone();
         bad.training.confidence = 1.0;
         let err = bad.validate().unwrap_err().to_string();

@@ -9,7 +9,10 @@
 
 use crate::core::barrier::{Row, wrap_angle};
 use crate::core::controller::RowError;
-use crate::core::learned::{FeatureMap, Hypersurface, MAX_FEATURES};
+use crate::core::learned::{
+    FeatureMap, Hypersurface, MAX_FEATURES, lift_to_quartic, lift_to_quartic_jacobian,
+    static_quartic_names,
+};
 use crate::core::system::Scalar;
 use crate::systems::unicycle::dynamics::RobotState;
 use crate::systems::unicycle::obstacle::RobotObstacle;
@@ -61,7 +64,23 @@ pub enum RobotFeatures {
     /// feature is bounded and smooth; for one disk it is the polar map
     /// (plus two features constant along the disk).
     Nearest,
+    /// The [`Self::Oriented`] features and their 21 pairwise products
+    /// ([`crate::core::learned::lift_to_quartic`]), so that `H` is a quartic in
+    /// the oriented features. An option (`--features oriented-quartic`): on
+    /// the irregular pair, with a single surface refitted each iteration
+    /// against the states outside the current set, it covers 0.96 of the
+    /// plain-feasible states where the oriented default covers 0.90, at
+    /// about twice the training time (`docs/method.md`, section 9.1).
+    #[serde(rename = "oriented-quartic")]
+    OrientedQuartic,
 }
+
+/// The base features of [`RobotFeatures::Oriented`].
+const ORIENTED_NAMES: [&str; 6] = ["k_over_d", "cos_phi", "sin_phi", "v", "cos_psi", "sin_psi"];
+
+/// The names of [`RobotFeatures::OrientedQuartic`], built once.
+static ORIENTED_QUARTIC_NAMES: std::sync::LazyLock<Vec<&'static str>> =
+    std::sync::LazyLock::new(|| static_quartic_names(&ORIENTED_NAMES));
 
 /// Length `τ` (m) of the soft minimum over a type's disks in
 /// [`RobotFeatures::Nearest`]: the width of the band about a junction in which
@@ -70,12 +89,13 @@ pub const SOFTMIN_LENGTH: f64 = 1.0;
 
 impl RobotFeatures {
     /// Every map.
-    pub const ALL: [RobotFeatures; 5] = [
+    pub const ALL: [RobotFeatures; 6] = [
         Self::Relative,
         Self::Polar,
         Self::Bearing,
         Self::Oriented,
         Self::Nearest,
+        Self::OrientedQuartic,
     ];
 
     /// Feature names, in order.
@@ -84,7 +104,8 @@ impl RobotFeatures {
             Self::Relative => &["dx", "dy", "theta", "v"],
             Self::Polar => &["k_over_d", "cos_phi", "sin_phi", "v"],
             Self::Bearing => &["dx", "dy", "phi", "v"],
-            Self::Oriented => &["k_over_d", "cos_phi", "sin_phi", "v", "cos_psi", "sin_psi"],
+            Self::Oriented => &ORIENTED_NAMES,
+            Self::OrientedQuartic => &ORIENTED_QUARTIC_NAMES,
             Self::Nearest => &[
                 "k_over_d_nearest",
                 "cos_phi_nearest",
@@ -109,6 +130,7 @@ impl RobotFeatures {
             Self::Polar => "polar",
             Self::Bearing => "bearing",
             Self::Oriented => "oriented",
+            Self::OrientedQuartic => "oriented-quartic",
             Self::Nearest => "nearest",
         }
     }
@@ -129,7 +151,7 @@ impl RobotFeatures {
                 z[..4].copy_from_slice(&[dx, dy, wrap_angle(s[2]), s[3]]);
                 jac[..4].copy_from_slice(&IDENTITY);
             }
-            Self::Polar | Self::Oriented => {
+            Self::Polar | Self::Oriented | Self::OrientedQuartic => {
                 let d2 = dx * dx + dy * dy;
                 let d = d2.sqrt();
                 // φ = θ - β, β = atan2(-dy, -dx) pointing at the reference (dβ/dx = -dy/d²,
@@ -148,7 +170,7 @@ impl RobotFeatures {
                     [cp * dphi[0], cp * dphi[1], cp, 0.0],
                     [0.0, 0.0, 0.0, 1.0],
                 ]);
-                if *self == Self::Oriented {
+                if *self != Self::Polar {
                     // nψ = n (atan2(dy, dx) - axis): d(nψ)/dx = -n dy/d², d(nψ)/dy = n dx/d²;
                     // (cos nψ, sin nψ) is the n-th power of (cos ψ, sin ψ) as a complex number.
                     let n = f64::from(o.symmetry);
@@ -163,6 +185,9 @@ impl RobotFeatures {
                     z[5] = spsi;
                     jac[4] = [-spsi * dpsi[0], -spsi * dpsi[1], 0.0, 0.0];
                     jac[5] = [cpsi * dpsi[0], cpsi * dpsi[1], 0.0, 0.0];
+                }
+                if *self == Self::OrientedQuartic {
+                    lift_to_quartic_jacobian(z, jac, ORIENTED_NAMES.len());
                 }
             }
             Self::Nearest => {
@@ -254,17 +279,20 @@ impl FeatureMap<4, RobotObstacle> for RobotFeatures {
                 z[2] = wrap_scalar(x[2]);
                 z[3] = x[3];
             }
-            Self::Polar | Self::Oriented => {
+            Self::Polar | Self::Oriented | Self::OrientedQuartic => {
                 let d = (dx * dx + dy * dy).sqrt();
                 let phi = x[2] - (-dy).atan2(-dx);
                 z[0] = d.recip() * POLAR_LENGTH_SCALE;
                 z[1] = phi.cos();
                 z[2] = phi.sin();
                 z[3] = x[3];
-                if *self == Self::Oriented {
+                if *self != Self::Polar {
                     let psi = (dy.atan2(dx) - o.axis) * f64::from(o.symmetry);
                     z[4] = psi.cos();
                     z[5] = psi.sin();
+                }
+                if *self == Self::OrientedQuartic {
+                    lift_to_quartic(z, ORIENTED_NAMES.len());
                 }
             }
             Self::Bearing => {
@@ -568,5 +596,9 @@ mod tests {
             Some(RobotFeatures::Relative)
         );
         assert_eq!(RobotFeatures::from_names(&["a".into()]), None);
+        let quartic = RobotFeatures::OrientedQuartic;
+        assert_eq!(quartic.dim(), crate::core::learned::quartic_dim(6));
+        assert_eq!(quartic.names()[..6], RobotFeatures::Oriented.names()[..]);
+        assert_eq!(quartic.names()[6], "k_over_d*k_over_d");
     }
 }

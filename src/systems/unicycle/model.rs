@@ -6,6 +6,7 @@ use crate::learn::LearnSettings;
 use crate::learn::feedback::Positives;
 use crate::learn::feedback::Trained;
 use crate::learn::model::{ModelError, ModelFile, ModelMeta, model_file, read_text};
+use crate::learn::settings::Combine;
 use crate::scenario::ScenarioError;
 use crate::systems::model_system;
 use crate::systems::unicycle::dynamics::RobotState;
@@ -181,7 +182,10 @@ pub fn training_setup(
 /// most 6.4e-5 on 158k states, at the training time of the unweighted
 /// oracle labels (0.86–0.89 coverage). The paper's
 /// features keep the paper's labels: with the oracle's their rate rose on
-/// two of three seeds (to 0.0024 and 4.1e-4).
+/// two of three seeds (to 0.0024 and 4.1e-4). The quartic oriented features
+/// add one surface refitted each iteration against the states outside the
+/// current set (replace, outside share 0.5): coverage 0.957–0.960 at
+/// in-band rates of 1.2e-5 to 4.2e-5.
 pub fn settings_for_features(
     scenario: &Scenario,
     features: RobotFeatures,
@@ -192,10 +196,20 @@ pub fn settings_for_features(
         .as_ref()
         .is_some_and(|t| t.learning.is_some());
     let horizon = scenario.training.as_ref().map_or(1, |t| t.horizon);
-    if !explicit && horizon > 1 && features == RobotFeatures::Oriented {
+    let oriented = matches!(
+        features,
+        RobotFeatures::Oriented | RobotFeatures::OrientedQuartic
+    );
+    if !explicit && horizon > 1 && oriented {
         learn.positives = Positives::Viable;
         learn.svm.positive_weight = 2.0;
         learn.eps = 1e-4;
+    }
+    // One quartic surface, refitted against what it replaces: joined, the
+    // rows of two quartic surfaces conflict (docs/method.md, section 9.1).
+    if !explicit && horizon > 1 && features == RobotFeatures::OrientedQuartic {
+        learn.combine = Combine::Replace;
+        learn.outside_negative_share = 0.5;
     }
     learn
 }
