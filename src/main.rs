@@ -143,9 +143,9 @@ struct TrainArgs {
     /// single-disk types), `oriented` (polar plus where the robot is around the type),
     /// `bearing` (dx, dy, phi, v), `nearest` (about the type's nearest point),
     /// `oriented-quartic` (oriented and their pairwise products: H a quartic, one surface
-    /// refitted each iteration). Overtaking: `polar`, `closing`, `polar-quartic`. Default: the scenario's `[training] features`, else the map that
-    /// measured best for the type: polar for a single disk, oriented for several, polar
-    /// for overtaking.
+    /// refitted each iteration). Overtaking: `polar`, `closing`, `polar-quartic`. Default:
+    /// the scenario's `[training] features`, else the map that measured best for the type:
+    /// polar for a single disk, oriented for several, polar for overtaking.
     #[arg(long, value_parser = parse_features)]
     features: Option<String>,
 }

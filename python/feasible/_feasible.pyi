@@ -108,8 +108,8 @@ class Scenario:
         """Feedback training from ``seed`` (``feasible train SCENARIO --seed SEED``).
         ``features``: ``"paper"``/``"relative"``, ``"polar"``, ``"bearing"``, ``"oriented"``,
         ``"nearest"``, ``"oriented-quartic"`` (robot); ``"paper"``/``"relative"``,
-        ``"polar"``, ``"closing"``, ``"polar-quartic"`` (overtaking). ``progress``: print stages on stderr, or a callable
-        ``f(phase, done, total)``. With ``executor``, every labelling call of the loop
+        ``"polar"``, ``"closing"``, ``"polar-quartic"`` (overtaking). ``progress``: print
+        stages on stderr, or a callable ``f(phase, done, total)``. With ``executor``, every labelling call of the loop
         runs on its workers (sampling and fits stay here): the same model file."""
     def evaluate(
         self,

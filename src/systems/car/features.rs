@@ -57,8 +57,10 @@ pub enum CarFeatures {
     /// ([`crate::core::learned::lift_to_quartic`]), so that `H` is a quartic in
     /// the polar features. An option (`features = "polar-quartic"`): with a
     /// single surface refitted each iteration against the states outside the
-    /// current set it covers more of the feasible states than the default and
-    /// starts the run closer to `H >= 0` (`docs/method.md`, section 9.1).
+    /// current set, training seeds 1–8 covered 0.74–0.90 of the feasible
+    /// states (the default 0.69–0.75) and the run spent 26–33 steps outside
+    /// `H >= 0` (51–54), at 6–13 times the training time (`docs/method.md`,
+    /// section 9.1).
     #[serde(rename = "polar-quartic")]
     PolarQuartic,
 }
