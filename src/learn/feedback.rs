@@ -52,7 +52,7 @@ use crate::core::plant::Label;
 use crate::learn::labeller::{Entry, Labeller, Via, enter};
 use crate::learn::metrics::{Evaluation, Measured, evaluate_via, wilson_upper};
 use crate::learn::problem::{
-    LearningProblem, Region, sample_features, sample_many, with_witnesses,
+    LearningProblem, Region, inside_surfaces, sample_features, sample_many, with_witnesses,
 };
 pub use crate::learn::settings::{
     Combine, IterationCounts, IterationRow, LearnError, LearnSettings, Positives, seed_for,
@@ -182,14 +182,8 @@ where
     if take == 0 || current.is_empty() {
         return Vec::new();
     }
-    let d = problem.features().dim();
-    let mut z = [0.0; MAX_FEATURES];
     pool.iter()
-        .filter(|(_, label)| *label == 0)
-        .filter(|(s, _)| {
-            sample_features(problem, s, &mut z[..d]);
-            current.iter().any(|h| h.value(&z[..d]) < 0.0)
-        })
+        .filter(|(s, label)| *label == 0 && !inside_surfaces(problem, s, current))
         .map(|(s, _)| *s)
         .take(take)
         .collect()

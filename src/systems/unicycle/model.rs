@@ -204,12 +204,12 @@ pub fn settings_for_features(
         learn.positives = Positives::Viable;
         learn.svm.positive_weight = 2.0;
         learn.eps = 1e-4;
-    }
-    // One quartic surface, refitted against what it replaces: joined, the
-    // rows of two quartic surfaces conflict (docs/method.md, section 9.1).
-    if !explicit && horizon > 1 && features == RobotFeatures::OrientedQuartic {
-        learn.combine = Combine::Replace;
-        learn.outside_negative_share = 0.5;
+        // One quartic surface, refitted against what it replaces: joined, the
+        // rows of two quartic surfaces conflict (docs/method.md, section 9.1).
+        if features == RobotFeatures::OrientedQuartic {
+            learn.combine = Combine::Replace;
+            learn.outside_negative_share = 0.5;
+        }
     }
     learn
 }
