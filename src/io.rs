@@ -83,6 +83,15 @@ pub fn print(text: &str) -> Result<(), IoError> {
         })
 }
 
+/// Writes the line `text` to standard error: progress, warnings and error
+/// messages. A closed or failing standard error is ignored, so that a reader
+/// of the diagnostics going away never ends the work or loses its files
+/// (`eprintln!` would panic there).
+pub fn note(text: &str) {
+    let mut err = std::io::stderr().lock();
+    let _ = writeln!(err, "{text}").and_then(|()| err.flush());
+}
+
 /// At most this many links are followed from an output path to its target.
 const MAX_LINKS: usize = 40;
 

@@ -264,7 +264,7 @@ fn load_model(scenario: &dyn SystemScenario, path: &Option<String>) -> Result<Op
 fn load_scenario(name: &str) -> Result<Box<dyn SystemScenario>> {
     let scenario = feasible::api::load(name)?;
     for w in scenario.warnings() {
-        eprintln!("warning: {w}");
+        feasible::io::note(&format!("warning: {w}"));
     }
     Ok(scenario)
 }
@@ -284,7 +284,7 @@ fn run_simulate(args: SimulateArgs) -> Result<()> {
     feasible::api::no_run_options(&*scenario, &opts)?;
     let report = scenario.simulate_to(model.as_ref(), &opts, Some(&args.out))?;
     for w in &report.warnings {
-        eprintln!("warning: {w}");
+        feasible::io::note(&format!("warning: {w}"));
     }
     // The library writes every file before it returns the lines.
     for line in &report.lines {
@@ -463,7 +463,7 @@ fn main() -> ExitCode {
                     message.push_str(&cause);
                 }
             }
-            eprintln!("error: {message}");
+            feasible::io::note(&format!("error: {message}"));
             ExitCode::FAILURE
         }
     }

@@ -60,7 +60,10 @@ impl Reporter {
             } else {
                 String::new()
             };
-            eprintln!("[{:7.1} s]{of} {phase}", self.t0.elapsed().as_secs_f64());
+            crate::io::note(&format!(
+                "[{:7.1} s]{of} {phase}",
+                self.t0.elapsed().as_secs_f64()
+            ));
             *last = phase.to_owned();
         }
     }
@@ -75,10 +78,10 @@ impl Reporter {
         }
         let step = (total / 10).max(1);
         if !self.quiet && (done.is_multiple_of(step) || done == total) {
-            eprintln!(
+            crate::io::note(&format!(
                 "[{:7.1} s] {done}/{total} {what}",
                 self.t0.elapsed().as_secs_f64()
-            );
+            ));
         }
     }
 
@@ -143,8 +146,8 @@ impl EventLog {
                     r.finish();
                 }
             }
-            Event::Message(m) => eprintln!("{m}"),
-            Event::Warning(w) => eprintln!("warning: {w}"),
+            Event::Message(m) => crate::io::note(m),
+            Event::Warning(w) => crate::io::note(&format!("warning: {w}")),
         }
     }
 }
