@@ -271,15 +271,26 @@ impl Hypersurface {
     }
 
     /// `H(z)`, writing `dH/dz = 2 Q_sym z + q` into `grad[..D]`.
+    ///
+    /// Up to [`SEQUENTIAL_FORM_MAX`] features each `(Q_sym z)_i` is summed in
+    /// index order (the order every model of the quadratic maps was measured
+    /// with); beyond, in four interleaved partial sums, which breaks the
+    /// chain of dependent additions (the quartic maps' 27- and 35-term rows;
+    /// `docs/method.md`, section 9.1). Both are deterministic.
     pub fn value_gradient(&self, z: &[f64], grad: &mut [f64]) -> f64 {
         let d = self.q_vec.len();
         let mut value = self.c;
         for i in 0..d {
             let row = &self.sym[i * d..i * d + d];
-            let mut qz = 0.0;
-            for (s, zj) in row.iter().zip(z) {
-                qz += s * zj;
-            }
+            let qz = if d <= SEQUENTIAL_FORM_MAX {
+                let mut qz = 0.0;
+                for (s, zj) in row.iter().zip(z) {
+                    qz += s * zj;
+                }
+                qz
+            } else {
+                interleaved_dot(row, &z[..d])
+            };
             grad[i] = self.q_vec[i] + 2.0 * qz;
             value += z[i] * (qz + self.q_vec[i]);
         }
@@ -291,6 +302,28 @@ impl Hypersurface {
         let mut grad = [0.0; MAX_FEATURES];
         self.value_gradient(z, &mut grad)
     }
+}
+
+/// Largest feature count whose form [`Hypersurface::value_gradient`] sums in
+/// index order.
+pub const SEQUENTIAL_FORM_MAX: usize = 16;
+
+/// `a · b` in four interleaved partial sums `(s0 + s1) + (s2 + s3)`, then the
+/// remainder in order.
+fn interleaved_dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (a4, a_rest) = a.split_at(a.len() - a.len() % 4);
+    let (b4, b_rest) = b.split_at(a4.len());
+    for (x, y) in a4.chunks_exact(4).zip(b4.chunks_exact(4)) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (x, y) in a_rest.iter().zip(b_rest) {
+        sum += x * y;
+    }
+    sum
 }
 
 /// The model file's form `{"Q": [[..]], "q": [..], "c": x}`.

@@ -132,6 +132,10 @@ const TOP_UP_CHUNK: usize = 16_384;
 /// batches' streams, `16 + batch`).
 const MORE_RATE_STREAM: u64 = 32;
 
+/// Seed stream of the generalization-band positives of a fit
+/// ([`LearnSettings::generalization_positive_share`]).
+const GENERALIZATION_POSITIVE_STREAM: u64 = 128;
+
 /// Progress callback: `(phase, done, total)`.
 pub type Progress<'a> = &'a (dyn Fn(&str, usize, usize) + Sync);
 
@@ -187,6 +191,35 @@ where
         .map(|(s, _)| *s)
         .take(take)
         .collect()
+}
+
+/// States of the generalization band for the feasible class of a fit: `share`
+/// of the SVM set's feasible count are drawn there, and those the plain QP
+/// (no learned row) keeps feasible for the horizon are returned, in draw
+/// order ([`LearnSettings::generalization_positive_share`]).
+fn generalization_positives<L, const N: usize, const M: usize>(
+    problem: &L,
+    train: &[(L::Sample, i8)],
+    share: f64,
+    stream_seed: u64,
+    via: Via<'_>,
+) -> Result<Vec<L::Sample>, LearnError>
+where
+    L: LearningProblem<N, M> + ?Sized,
+{
+    let feasible = train.iter().filter(|s| s.1 == 1).count();
+    let n = ((feasible as f64) * share).round() as usize;
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let far = sample_many(problem, n, Region::Generalization, stream_seed);
+    let labels = via.label_all(problem, &far, &[], None)?;
+    Ok(far
+        .into_iter()
+        .zip(labels)
+        .filter(|(_, l)| *l == Label::Feasible)
+        .map(|(s, _)| s)
+        .collect())
 }
 
 fn shuffle<T, R: Rng>(v: &mut [T], rng: &mut R) {
@@ -625,6 +658,18 @@ where
             let pos: Vec<L::Sample> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
             balanced_split(&pos, &neg, counts.train, counts.accuracy)
         };
+        let mut tr = tr;
+        tr.extend(
+            generalization_positives(
+                problem,
+                &tr,
+                settings.generalization_positive_share,
+                seed_for(seed, k, GENERALIZATION_POSITIVE_STREAM),
+                via,
+            )?
+            .into_iter()
+            .map(|s| (s, 1)),
+        );
         let mut x = Vec::with_capacity(tr.len() * d);
         for (s, _) in &tr {
             svm_features(problem, s, scale, &mut x);
@@ -866,6 +911,10 @@ mod tests {
             s.outside_negative_share = v;
             let err = s.validate().unwrap_err().to_string();
             assert!(err.contains("outside_negative_share"), "{v}: {err}");
+            let mut s = LearnSettings::table_one();
+            s.generalization_positive_share = v;
+            let err = s.validate().unwrap_err().to_string();
+            assert!(err.contains("generalization_positive_share"), "{v}: {err}");
         }
         // Defaults are not written into model files (robot files keep their layout).
         let json = serde_json::to_value(LearnSettings::table_one()).unwrap();
@@ -873,6 +922,7 @@ mod tests {
             "shuffle",
             "fresh_negative_share",
             "outside_negative_share",
+            "generalization_positive_share",
             "test_until_admissible",
             "feature_scale",
         ] {

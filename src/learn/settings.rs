@@ -141,6 +141,16 @@ pub struct LearnSettings {
     /// share 0.5 (`docs/method.md`, section 9.1).
     #[serde(skip_serializing_if = "is_zero")]
     pub outside_negative_share: f64,
+    /// Share of the SVM set's feasible class added to it from the
+    /// generalization band: that many states are drawn there and those the
+    /// plain QP keeps feasible for the horizon join the feasible class of the
+    /// fit (default: 0, none). The paper expects the band it never samples
+    /// on the positive side; a quartic surface can bend negative there
+    /// without them (with the quartic features on the irregular pair, share
+    /// 0.25; `docs/method.md`, section 9.1). The generalization row then
+    /// tests held-out states of a band the fit saw.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub generalization_positive_share: f64,
     /// Draw the in-band test until it holds `test_samples` admissible states
     /// (default: true; false draws `test_samples` states once).
     #[serde(default = "yes", skip_serializing_if = "is_true")]
@@ -206,6 +216,7 @@ impl LearnSettings {
             shuffle: false,
             fresh_negative_share: 0.0,
             outside_negative_share: 0.0,
+            generalization_positive_share: 0.0,
             test_until_admissible: true,
             feature_scale: None,
             positives: Positives::ClosedLoop,
@@ -305,6 +316,10 @@ impl LearnSettings {
         ck.positive("boundary_width", self.boundary_width)?;
         ck.share("fresh_negative_share", self.fresh_negative_share)?;
         ck.share("outside_negative_share", self.outside_negative_share)?;
+        ck.share(
+            "generalization_positive_share",
+            self.generalization_positive_share,
+        )?;
         if let Some(scale) = &self.feature_scale {
             for (i, &v) in scale.iter().enumerate() {
                 ck.positive(&format!("feature_scale[{i}]"), v)?;

@@ -191,6 +191,12 @@ pub struct DrivingTraining {
     /// [`LearnSettings::outside_negative_share`]).
     #[serde(default)]
     pub outside_negative_share: f64,
+    /// Share of the SVM set's feasible class added from the generalization
+    /// band (`generalization_dx`): the states there that the plain QP keeps
+    /// feasible for the horizon (default: 0;
+    /// [`LearnSettings::generalization_positive_share`]).
+    #[serde(default)]
+    pub generalization_positive_share: f64,
     /// How each new surface combines with the earlier ones: `replace` (the
     /// new one alone, the paper's wording; default) or `join` (keep every
     /// surface, one learned row each, admissible where every `H_k >= 0`).
@@ -242,6 +248,7 @@ impl DrivingTraining {
             shuffle: true,
             fresh_negative_share: self.fresh_negative_share,
             outside_negative_share: self.outside_negative_share,
+            generalization_positive_share: self.generalization_positive_share,
             test_until_admissible: false,
             // Dividing by 1 is exact, so unit scales are the raw features.
             feature_scale: (!unit).then(|| self.feature_scale.clone()),
@@ -526,6 +533,13 @@ mod tests {
             bad.training.outside_negative_share = v;
             let err = bad.validate().unwrap_err().to_string();
             assert!(err.contains("training.outside_negative_share"), "{err}");
+            let mut bad = sc.clone();
+            bad.training.generalization_positive_share = v;
+            let err = bad.validate().unwrap_err().to_string();
+            assert!(
+                err.contains("training.generalization_positive_share"),
+                "{err}"
+            );
         }
         let mut bad = sc.clone();
         bad.training.confidence = 1.0;

@@ -209,6 +209,7 @@ pub fn settings_for_features(
         if features == RobotFeatures::OrientedQuartic {
             learn.combine = Combine::Replace;
             learn.outside_negative_share = 0.5;
+            learn.generalization_positive_share = 0.25;
         }
     }
     learn
