@@ -452,6 +452,52 @@ where
 
 #[cfg(test)]
 mod tests {
+    /// Up to `SEQUENTIAL_FORM_MAX` features the form is summed in index order
+    /// (bit for bit the order the quadratic maps' models were measured with);
+    /// beyond, the interleaved sums agree with it to rounding.
+    #[test]
+    fn form_sums_keep_the_order_of_small_maps() {
+        let reference = |h: &Hypersurface, z: &[f64], grad: &mut [f64]| {
+            let d = h.dim();
+            let mut value = h.c;
+            for i in 0..d {
+                let mut qz = 0.0;
+                for (s, zj) in h.sym[i * d..(i + 1) * d].iter().zip(z) {
+                    qz += s * zj;
+                }
+                grad[i] = h.q_vec[i] + 2.0 * qz;
+                value += z[i] * (qz + h.q_vec[i]);
+            }
+            value
+        };
+        let mut x = 0.37_f64;
+        let mut next = || {
+            x = (x * 9301.0 + 0.49297).fract();
+            x * 4.0 - 2.0
+        };
+        for d in [1, 4, 7, 16, 17, 27, 35] {
+            let q_mat: Vec<Vec<f64>> = (0..d).map(|_| (0..d).map(|_| next()).collect()).collect();
+            let q_vec: Vec<f64> = (0..d).map(|_| next()).collect();
+            let h = Hypersurface::new(q_mat, q_vec, next()).unwrap();
+            for _ in 0..20 {
+                let z: Vec<f64> = (0..d).map(|_| 3.0 * next()).collect();
+                let (mut g, mut g_ref) = ([0.0; MAX_FEATURES], [0.0; MAX_FEATURES]);
+                let v = h.value_gradient(&z, &mut g);
+                let v_ref = reference(&h, &z, &mut g_ref);
+                if d <= SEQUENTIAL_FORM_MAX {
+                    assert_eq!(v.to_bits(), v_ref.to_bits(), "d {d}");
+                    assert_eq!(g[..d], g_ref[..d], "d {d}");
+                } else {
+                    let scale = 1.0 + v_ref.abs();
+                    assert!((v - v_ref).abs() <= 1e-12 * scale, "d {d}: {v} {v_ref}");
+                    for (a, b) in g[..d].iter().zip(&g_ref[..d]) {
+                        assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "d {d}: {a} {b}");
+                    }
+                }
+            }
+        }
+    }
+
     use super::*;
     use crate::learn::svm::{SvmParams, fit};
     use rand::{RngExt, SeedableRng};

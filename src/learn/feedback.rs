@@ -795,6 +795,40 @@ mod tests {
     /// `outside_negatives` returns, in pool order, the unlabelled states that
     /// some current surface excludes, as many as the share leaves after the
     /// fresh negatives, and nothing without a share or a surface.
+    /// The generalization positives are the generalization band's draw of
+    /// the given stream, `share` of the feasible count of the SVM set, less
+    /// those the plain QP does not keep feasible, in draw order.
+    #[test]
+    fn generalization_positives_are_the_far_states_the_plain_qp_keeps() {
+        let scenario = Scenario::load("robot-irregular").unwrap();
+        let (setting, _) = training_setup(&scenario).unwrap();
+        let states = sample_many(&setting, 300, Region::Band, 5);
+        // 200 feasible and 100 infeasible entries in the SVM set.
+        let train: Vec<([f64; 4], i8)> = states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (*s, if i % 3 == 2 { -1 } else { 1 }))
+            .collect();
+        let via = Via::new(None);
+        let got = generalization_positives(&setting, &train, 0.5, 77, via).unwrap();
+        let far = sample_many(&setting, 100, Region::Generalization, 77);
+        let labels = label_all(&setting, &far, &[], None).unwrap();
+        let want: Vec<[f64; 4]> = far
+            .iter()
+            .zip(&labels)
+            .filter(|(_, l)| **l == Label::Feasible)
+            .map(|(s, _)| *s)
+            .collect();
+        assert_eq!(got, want);
+        // Far from the pair nearly every state is feasible, but not every one.
+        assert!(want.len() >= 90, "{}", want.len());
+        assert!(
+            generalization_positives(&setting, &train, 0.0, 77, via)
+                .unwrap()
+                .is_empty()
+        );
+    }
+
     #[test]
     fn outside_negatives_are_the_states_the_set_excludes() {
         let scenario = Scenario::load("robot-irregular").unwrap();

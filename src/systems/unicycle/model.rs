@@ -184,8 +184,10 @@ pub fn training_setup(
 /// features keep the paper's labels: with the oracle's their rate rose on
 /// two of three seeds (to 0.0024 and 4.1e-4). The quartic oriented features
 /// add one surface refitted each iteration against the states outside the
-/// current set (replace, outside share 0.5): coverage 0.957–0.960 at
-/// in-band rates of 1.2e-5 to 4.2e-5.
+/// current set (replace, outside share 0.5), with a quarter of its feasible
+/// class from the generalization band (share 0.25): coverage 0.957–0.960 at
+/// in-band rates of 1.2e-5 to 4.2e-5, generalization `H >= 0` 0.9992–0.9997
+/// (0.9813 on seed 3 without the far states).
 pub fn settings_for_features(
     scenario: &Scenario,
     features: RobotFeatures,
@@ -205,7 +207,8 @@ pub fn settings_for_features(
         learn.svm.positive_weight = 2.0;
         learn.eps = 1e-4;
         // One quartic surface, refitted against what it replaces: joined, the
-        // rows of two quartic surfaces conflict (docs/method.md, section 9.1).
+        // rows of two quartic surfaces conflict; far states keep the quartic
+        // from bending negative outside the band (docs/method.md, section 9.1).
         if features == RobotFeatures::OrientedQuartic {
             learn.combine = Combine::Replace;
             learn.outside_negative_share = 0.5;
