@@ -452,6 +452,10 @@ where
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::learn::svm::{SvmParams, fit};
+    use rand::{RngExt, SeedableRng};
+
     /// Up to `SEQUENTIAL_FORM_MAX` features the form is summed in index order
     /// (bit for bit the order the quadratic maps' models were measured with);
     /// beyond, the interleaved sums agree with it to rounding.
@@ -497,10 +501,6 @@ mod tests {
             }
         }
     }
-
-    use super::*;
-    use crate::learn::svm::{SvmParams, fit};
-    use rand::{RngExt, SeedableRng};
 
     /// The raw-feature surface of an SVM fitted on scaled features equals the
     /// SVM's decision on the scaled features.

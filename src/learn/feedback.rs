@@ -792,9 +792,6 @@ mod tests {
         assert!(negatives > 0);
     }
 
-    /// `outside_negatives` returns, in pool order, the unlabelled states that
-    /// some current surface excludes, as many as the share leaves after the
-    /// fresh negatives, and nothing without a share or a surface.
     /// The generalization positives are the generalization band's draw of
     /// the given stream, `share` of the feasible count of the SVM set, less
     /// those the plain QP does not keep feasible, in draw order.
@@ -829,6 +826,9 @@ mod tests {
         );
     }
 
+    /// `outside_negatives` returns, in pool order, the unlabelled states that
+    /// some current surface excludes, as many as the share leaves after the
+    /// fresh negatives, and nothing without a share or a surface.
     #[test]
     fn outside_negatives_are_the_states_the_set_excludes() {
         let scenario = Scenario::load("robot-irregular").unwrap();
