@@ -101,6 +101,11 @@ impl<'a, E> Fields<'a, E> {
         self.require(n >= min, field, n, &format!("at least {min}"))
     }
 
+    /// A count of at most `max`.
+    pub fn at_most(&self, field: &str, n: usize, max: usize) -> Result<(), E> {
+        self.require(n <= max, field, n, &format!("at most {max}"))
+    }
+
     /// `check` on each `(names[i], values[i])`.
     pub fn each(
         &self,

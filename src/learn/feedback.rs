@@ -950,6 +950,21 @@ mod tests {
             let err = s.validate().unwrap_err().to_string();
             assert!(err.contains("generalization_positive_share"), "{v}: {err}");
         }
+        // Counts beyond MAX_SAMPLES are refused before anything is allocated.
+        let mut s = LearnSettings::table_one();
+        s.schedule[1].rate_samples = crate::learn::settings::MAX_SAMPLES + 1;
+        let err = s.validate().unwrap_err().to_string();
+        assert!(err.contains("schedule[1].rate_samples"), "{err}");
+        let mut s = LearnSettings::table_one();
+        s.test_samples = usize::MAX;
+        let err = s.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("test_samples") && err.contains("at most"),
+            "{err}"
+        );
+        let mut s = LearnSettings::table_one();
+        s.generalization_samples = crate::learn::settings::MAX_SAMPLES;
+        s.validate().unwrap();
         // Defaults are not written into model files (robot files keep their layout).
         let json = serde_json::to_value(LearnSettings::table_one()).unwrap();
         for key in [

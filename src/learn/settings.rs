@@ -12,6 +12,10 @@ use crate::core::learned::SurfaceError;
 use crate::core::viability::WitnessSearch;
 use crate::learn::svm::{SvmError, SvmParams};
 
+/// Largest sample, iteration or batch count of [`LearnSettings`] (and of
+/// `evaluate`'s samples): a larger one would exhaust memory before any work.
+pub const MAX_SAMPLES: usize = 10_000_000;
+
 /// Which states the first fit takes as the feasible class (`docs/method.md`, section 9.1).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -309,6 +313,21 @@ impl LearnSettings {
                 format!("{c:?}"),
                 "rate_samples >= 1, train >= 2 and accuracy >= 2",
             )?;
+            for (name, n) in [
+                ("rate_samples", c.rate_samples),
+                ("train", c.train),
+                ("accuracy", c.accuracy),
+            ] {
+                ck.at_most(&format!("schedule[{i}].{name}"), n, MAX_SAMPLES)?;
+            }
+        }
+        for (name, n) in [
+            ("test_samples", self.test_samples),
+            ("generalization_samples", self.generalization_samples),
+            ("max_iterations", self.max_iterations),
+            ("top_up_batches", self.top_up_batches),
+        ] {
+            ck.at_most(name, n, MAX_SAMPLES)?;
         }
         ck.at_least("test_samples", self.test_samples, 1)?;
         ck.at_least("generalization_samples", self.generalization_samples, 1)?;

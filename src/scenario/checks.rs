@@ -6,8 +6,8 @@ use super::*;
 /// The most random episodes of `montecarlo` (each keeps its map and its
 /// outcomes in memory until the summaries are made).
 pub const MAX_EPISODES: usize = 1_000_000;
-/// The largest sample count per band of `evaluate`.
-pub const MAX_SAMPLES: usize = 10_000_000;
+/// The largest sample count per band of `evaluate` (the learning settings' limit).
+pub use crate::learn::settings::MAX_SAMPLES;
 /// The largest worker-thread count.
 pub const MAX_THREADS: usize = 1024;
 

@@ -542,6 +542,13 @@ mod tests {
             );
         }
         let mut bad = sc.clone();
+        bad.training.schedule[0].rate_samples = 80_000_000_000;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("training.schedule[0].rate_samples") && err.contains("at most"),
+            "{err}"
+        );
+        let mut bad = sc.clone();
         bad.training.confidence = 1.0;
         let err = bad.validate().unwrap_err().to_string();
         assert!(err.contains("training.confidence"), "{err}");

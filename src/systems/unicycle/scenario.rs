@@ -21,9 +21,6 @@ use serde::{Deserialize, Serialize};
 /// Largest number of simulation steps `t_f / dt`.
 pub const MAX_STEPS: f64 = 1e7;
 
-/// Largest sample count or iteration count of `[training.learning]`.
-pub const MAX_SAMPLES: usize = 10_000_000;
-
 /// One disk of an obstacle type, relative to the type's reference point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -399,39 +396,6 @@ impl Scenario {
             }
             if let Some(l) = &t.learning {
                 ck.learn_settings("training.learning", l)?;
-                let counts = l.schedule.iter().enumerate().flat_map(|(i, c)| {
-                    [
-                        (
-                            format!("training.learning.schedule[{i}].rate_samples"),
-                            c.rate_samples,
-                        ),
-                        (format!("training.learning.schedule[{i}].train"), c.train),
-                        (
-                            format!("training.learning.schedule[{i}].accuracy"),
-                            c.accuracy,
-                        ),
-                    ]
-                });
-                let totals = [
-                    ("training.learning.test_samples".to_owned(), l.test_samples),
-                    (
-                        "training.learning.generalization_samples".to_owned(),
-                        l.generalization_samples,
-                    ),
-                    (
-                        "training.learning.max_iterations".to_owned(),
-                        l.max_iterations,
-                    ),
-                    (
-                        "training.learning.top_up_batches".to_owned(),
-                        l.top_up_batches,
-                    ),
-                ];
-                for (field, n) in counts.chain(totals) {
-                    if n > MAX_SAMPLES {
-                        return Err(self.invalid(&field, n, "at most 10000000"));
-                    }
-                }
             }
         }
         Ok(())
