@@ -8,6 +8,8 @@ use super::*;
 pub const MAX_EPISODES: usize = 1_000_000;
 /// The largest sample count per band of `evaluate` (the learning settings' limit).
 pub use crate::learn::settings::MAX_SAMPLES;
+/// The most steps `t_f / dt` of a scenario's run.
+pub const MAX_STEPS: f64 = 1e7;
 /// The largest worker-thread count.
 pub const MAX_THREADS: usize = 1024;
 
@@ -215,6 +217,17 @@ impl Checker<'_> {
             ),
             other => self.invalid(table, other, "valid learning settings"),
         })
+    }
+
+    /// At most [`MAX_STEPS`] steps of `dt` until `t_f` (both already checked
+    /// positive or zero): a run stores every step, so more would exhaust memory.
+    pub fn steps(&self, dt: f64, t_f: f64) -> Result<(), ScenarioError> {
+        self.require(
+            t_f / dt <= MAX_STEPS,
+            "t_f",
+            t_f,
+            "at most 1e7 steps of dt (t_f / dt <= 1e7)",
+        )
     }
 
     /// A label horizon in `1..=`[`crate::learn::problem::MAX_HORIZON`].

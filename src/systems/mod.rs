@@ -304,6 +304,48 @@ fn check_lengths(
 mod tests {
     use super::*;
 
+    /// Every system refuses a step so short that the run would not fit in
+    /// memory, naming `t_f` (before, `dt = 1e-12` aborted the car, ACC and
+    /// expression systems on allocation).
+    #[test]
+    fn every_system_bounds_its_steps() {
+        let shipped = [
+            BUILTIN.iter().map(|b| (b.name, b.toml)).collect::<Vec<_>>(),
+            vec![
+                (
+                    "double_integrator",
+                    include_str!("../../scenarios/double_integrator.toml"),
+                ),
+                (
+                    "planar_quadrotor",
+                    include_str!("../../scenarios/planar_quadrotor.toml"),
+                ),
+            ],
+        ]
+        .concat();
+        for (name, text) in shipped {
+            assert!(from_toml(text, name).is_ok(), "{name}");
+            let short: String = text
+                .lines()
+                .map(|l| {
+                    if l.starts_with("dt =") {
+                        "dt = 1e-12".to_owned()
+                    } else {
+                        l.to_owned()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join("\n");
+            assert_ne!(short, text, "{name} has no top-level dt line");
+            let err = from_toml(&short, name).err().map(|e| e.to_string());
+            let err = err.unwrap_or_default();
+            assert!(
+                err.contains("`t_f`") && err.contains("1e7 steps"),
+                "{name}: {err}"
+            );
+        }
+    }
+
     #[test]
     fn unknown_names_list_every_builtin_and_suggest_the_closest() {
         let err = scenario_source("robot-regualr").unwrap_err().to_string();

@@ -61,6 +61,7 @@ impl AccScenario {
         let names = ["dt", "t_f", "m", "g", "headway", "k", "clf_eps", "force[0]"];
         let values = [s.dt, s.t_f, s.m, s.g, s.headway, s.k, s.clf_eps, s.force[0]];
         ck.each(&names, &values, Fields::positive)?;
+        ck.steps(s.dt, s.t_f)?;
         ck.positive("force[1]", s.force[1])?;
         let names = [
             "drag[0]",

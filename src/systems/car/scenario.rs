@@ -257,6 +257,9 @@ impl DrivingTraining {
     }
 }
 
+/// The most lanes of `[road]` (each is drawn and checked).
+pub const MAX_LANES: usize = 64;
+
 /// The overtaking scenario (`scenarios/overtaking.toml`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -314,6 +317,7 @@ impl DrivingScenario {
         ck.positive("dt", self.dt)?;
         ck.positive("t_f", self.t_f)?;
         ck.require(self.t_f >= self.dt, "t_f", self.t_f, "at least dt")?;
+        ck.steps(self.dt, self.t_f)?;
         for (i, &t) in self.snapshots.iter().enumerate() {
             ck.within(
                 &format!("snapshots[{i}]"),
@@ -333,6 +337,12 @@ impl DrivingScenario {
         let r = &self.road;
         ck.positive("road.lane_width", r.lane_width)?;
         ck.at_least("road.lanes", r.lanes, 2)?;
+        ck.require(
+            r.lanes <= MAX_LANES,
+            "road.lanes",
+            r.lanes,
+            &format!("at most {MAX_LANES} lanes"),
+        )?;
         ck.finite("road.right_edge", r.right_edge)?;
         ck.positive("road.ego_half_width", r.ego_half_width)?;
         ck.require(
@@ -548,6 +558,10 @@ mod tests {
             err.contains("training.schedule[0].rate_samples") && err.contains("at most"),
             "{err}"
         );
+        let mut bad = sc.clone();
+        bad.road.lanes = MAX_LANES + 1;
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(err.contains("road.lanes"), "{err}");
         let mut bad = sc.clone();
         bad.training.confidence = 1.0;
         let err = bad.validate().unwrap_err().to_string();

@@ -404,6 +404,7 @@ impl<const N: usize, const M: usize> Compiled<N, M> {
         // Time, start, bounds, weights.
         ck.positive("dt", spec.dt)?;
         ck.non_negative("t_f", spec.t_f)?;
+        ck.steps(spec.dt, spec.t_f)?;
         if spec.start.len() != N {
             return Err(ck.invalid(
                 "start",

@@ -18,9 +18,6 @@ use crate::systems::unicycle::rows::ActiveDisk;
 use crate::systems::{parse_toml, scenario_text};
 use serde::{Deserialize, Serialize};
 
-/// Largest number of simulation steps `t_f / dt`.
-pub const MAX_STEPS: f64 = 1e7;
-
 /// One disk of an obstacle type, relative to the type's reference point.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -218,9 +215,7 @@ impl Scenario {
         if self.t_f < self.dt {
             return Err(self.invalid("t_f", self.t_f, "at least one step (t_f >= dt)"));
         }
-        if self.t_f / self.dt > MAX_STEPS {
-            return Err(self.invalid("t_f", self.t_f, "at most 1e7 steps of dt (t_f / dt <= 1e7)"));
-        }
+        ck.steps(self.dt, self.t_f)?;
         for (i, v) in self.start.iter().enumerate() {
             ck.finite(&format!("start[{i}]"), *v)?;
         }
