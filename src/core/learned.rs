@@ -34,29 +34,31 @@ pub const fn quartic_dim(d: usize) -> usize {
     d + d * (d + 1) / 2
 }
 
+/// The products of a quartic map over `d` base features, in order: feature
+/// `k` is `z_i z_j` for the `k - d`-th pair `(i, j)`, `i <= j`, row by row.
+/// The values, the Jacobian and the names all follow this one order.
+fn quartic_pairs(d: usize) -> impl Iterator<Item = (usize, (usize, usize))> {
+    (0..d)
+        .flat_map(move |i| (i..d).map(move |j| (i, j)))
+        .enumerate()
+        .map(move |(n, pair)| (d + n, pair))
+}
+
 /// Appends to the `d` base features in `z[..d]` their pairwise products
 /// `z_i z_j` (`i <= j`, row by row), into `z[d..quartic_dim(d)]`; for any
 /// scalar, so maps differentiated by [`forward_jacobian`] lift the same way.
 pub fn lift_to_quartic<S: Scalar>(z: &mut [S], d: usize) {
-    let mut k = d;
-    for i in 0..d {
-        for j in i..d {
-            z[k] = z[i] * z[j];
-            k += 1;
-        }
+    for (k, (i, j)) in quartic_pairs(d) {
+        z[k] = z[i] * z[j];
     }
 }
 
 /// [`lift_to_quartic`] with the Jacobian: row `k` of the product `z_i z_j`
 /// is `z_i ∂z_j + z_j ∂z_i` (the product rule on the base rows `jac[..d]`).
 pub fn lift_to_quartic_jacobian<const N: usize>(z: &mut [f64], jac: &mut [[f64; N]], d: usize) {
-    let mut k = d;
-    for i in 0..d {
-        for j in i..d {
-            z[k] = z[i] * z[j];
-            jac[k] = std::array::from_fn(|c| z[i] * jac[j][c] + z[j] * jac[i][c]);
-            k += 1;
-        }
+    for (k, (i, j)) in quartic_pairs(d) {
+        z[k] = z[i] * z[j];
+        jac[k] = std::array::from_fn(|c| z[i] * jac[j][c] + z[j] * jac[i][c]);
     }
 }
 
@@ -64,11 +66,7 @@ pub fn lift_to_quartic_jacobian<const N: usize>(z: &mut [f64], jac: &mut [[f64; 
 /// each product, in the order of [`lift_to_quartic`].
 pub fn quartic_names(base: &[&str]) -> Vec<String> {
     let mut names: Vec<String> = base.iter().map(|n| (*n).to_owned()).collect();
-    for (i, a) in base.iter().enumerate() {
-        for b in &base[i..] {
-            names.push(format!("{a}*{b}"));
-        }
-    }
+    names.extend(quartic_pairs(base.len()).map(|(_, (i, j))| format!("{}*{}", base[i], base[j])));
     names
 }
 

@@ -595,21 +595,24 @@ where
             front.append(&mut pool);
             pool = front;
         }
-        let (tr, te) = if settings.shuffle {
-            let mut new_negatives: Vec<L::Sample> =
-                pool.iter().filter(|p| p.1 == -1).map(|p| p.0).collect();
+        // This iteration's infeasible states, then the states outside the
+        // current set (both split branches take them in this order).
+        let mut new_negatives: Vec<L::Sample> =
+            pool.iter().filter(|p| p.1 == -1).map(|p| p.0).collect();
+        let outside = outside_negatives(
+            problem,
+            &pool,
+            &current,
+            settings.outside_negative_share,
+            needed,
+            new_negatives.len(),
+        );
+        let (mut tr, te) = if settings.shuffle {
             let mut rng = ChaCha8Rng::seed_from_u64(seed_for(seed, k, 99));
             let mut pos: Vec<L::Sample> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
             shuffle(&mut pos, &mut rng);
             let mut fresh = new_negatives.clone();
-            fresh.extend(outside_negatives(
-                problem,
-                &pool,
-                &current,
-                settings.outside_negative_share,
-                needed,
-                fresh.len(),
-            ));
+            fresh.extend(outside);
             shuffle(&mut fresh, &mut rng);
             let mut old = if settings.keep_negatives {
                 kept_negatives.clone()
@@ -639,17 +642,9 @@ where
             };
             balanced_split(&pos, &neg, counts.train, counts.accuracy)
         } else {
-            // This iteration's infeasible states, then the states outside the
-            // current set, then the earlier batches' infeasible states.
-            let mut neg: Vec<L::Sample> = pool.iter().filter(|s| s.1 == -1).map(|s| s.0).collect();
-            neg.extend(outside_negatives(
-                problem,
-                &pool,
-                &current,
-                settings.outside_negative_share,
-                needed,
-                neg.len(),
-            ));
+            // Then the earlier batches' infeasible states.
+            let mut neg = new_negatives;
+            neg.extend(outside);
             if settings.keep_negatives {
                 for earlier in &all_samples[..all_samples.len() - 1] {
                     neg.extend(earlier.iter().filter(|s| s.1 == -1).map(|s| s.0));
@@ -658,7 +653,6 @@ where
             let pos: Vec<L::Sample> = pool.iter().filter(|s| s.1 == 1).map(|s| s.0).collect();
             balanced_split(&pos, &neg, counts.train, counts.accuracy)
         };
-        let mut tr = tr;
         tr.extend(
             generalization_positives(
                 problem,
