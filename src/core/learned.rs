@@ -37,11 +37,41 @@ pub const fn quartic_dim(d: usize) -> usize {
 /// The products of a quartic map over `d` base features, in order: feature
 /// `k` is `z_i z_j` for the `k - d`-th pair `(i, j)`, `i <= j`, row by row.
 /// The values, the Jacobian and the names all follow this one order.
-fn quartic_pairs(d: usize) -> impl Iterator<Item = (usize, (usize, usize))> {
-    (0..d)
-        .flat_map(move |i| (i..d).map(move |j| (i, j)))
-        .enumerate()
-        .map(move |(n, pair)| (d + n, pair))
+fn quartic_pairs(d: usize) -> QuarticPairs {
+    QuarticPairs {
+        d,
+        k: d,
+        i: 0,
+        j: 0,
+    }
+}
+
+/// The iterator of [`quartic_pairs`]: a plain counter, which the hot path
+/// ([`lift_to_quartic_jacobian`] in every QP of a quartic map) compiles to
+/// two nested loops.
+struct QuarticPairs {
+    d: usize,
+    k: usize,
+    i: usize,
+    j: usize,
+}
+
+impl Iterator for QuarticPairs {
+    type Item = (usize, (usize, usize));
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.j == self.d {
+            self.i += 1;
+            self.j = self.i;
+        }
+        if self.i >= self.d {
+            return None;
+        }
+        let item = (self.k, (self.i, self.j));
+        self.k += 1;
+        self.j += 1;
+        Some(item)
+    }
 }
 
 /// Appends to the `d` base features in `z[..d]` their pairwise products
@@ -270,27 +300,36 @@ impl Hypersurface {
 
     /// `H(z)`, writing `dH/dz = 2 Q_sym z + q` into `grad[..D]`.
     ///
-    /// Up to [`SEQUENTIAL_FORM_MAX`] features each `(Q_sym z)_i` is summed in
-    /// index order (the order every model of the quadratic maps was measured
-    /// with); beyond, in four interleaved partial sums, which breaks the
-    /// chain of dependent additions (the quartic maps' 27- and 35-term rows;
-    /// `docs/method.md`, section 9.1). Both are deterministic.
+    /// Every entry of `Q_sym z` is summed in index order, `Σ_j s_ij z_j` for
+    /// `j = 0, 1, …`; up to sixteen entries advance together, a column of
+    /// `Q_sym` at a time, so that their sums do not wait on each other (the
+    /// quartic maps' 27- and 35-term forms, `docs/method.md`, section 9.1).
+    /// The last block ends at `D` and may repeat entries of the one before,
+    /// which it computes to the same numbers.
     pub fn value_gradient(&self, z: &[f64], grad: &mut [f64]) -> f64 {
         let d = self.q_vec.len();
+        let qz = &mut grad[..d];
+        let width = match d {
+            16.. => 16,
+            8.. => 8,
+            4.. => 4,
+            _ => 1,
+        };
+        let mut i = 0;
+        while i < d {
+            let start = i.min(d - width);
+            match width {
+                16 => form_rows::<16>(&self.sym, z, start, qz),
+                8 => form_rows::<8>(&self.sym, z, start, qz),
+                4 => form_rows::<4>(&self.sym, z, start, qz),
+                _ => form_rows::<1>(&self.sym, z, start, qz),
+            }
+            i = start + width;
+        }
         let mut value = self.c;
-        for i in 0..d {
-            let row = &self.sym[i * d..i * d + d];
-            let qz = if d <= SEQUENTIAL_FORM_MAX {
-                let mut qz = 0.0;
-                for (s, zj) in row.iter().zip(z) {
-                    qz += s * zj;
-                }
-                qz
-            } else {
-                interleaved_dot(row, &z[..d])
-            };
-            grad[i] = self.q_vec[i] + 2.0 * qz;
-            value += z[i] * (qz + self.q_vec[i]);
+        for ((g, &zi), &qi) in qz.iter_mut().zip(z).zip(&self.q_vec) {
+            value += zi * (*g + qi);
+            *g = qi + 2.0 * *g;
         }
         value
     }
@@ -302,26 +341,18 @@ impl Hypersurface {
     }
 }
 
-/// Largest feature count whose form [`Hypersurface::value_gradient`] sums in
-/// index order.
-pub const SEQUENTIAL_FORM_MAX: usize = 16;
-
-/// `a · b` in four interleaved partial sums `(s0 + s1) + (s2 + s3)`, then the
-/// remainder in order.
-fn interleaved_dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 4];
-    let (a4, a_rest) = a.split_at(a.len() - a.len() % 4);
-    let (b4, b_rest) = b.split_at(a4.len());
-    for (x, y) in a4.chunks_exact(4).zip(b4.chunks_exact(4)) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
+/// Entries `i .. i + R` of `sym z` (`sym` symmetric, `D × D` with
+/// `D = qz.len()`) into `qz`, each summed in index order.
+fn form_rows<const R: usize>(sym: &[f64], z: &[f64], i: usize, qz: &mut [f64]) {
+    let d = qz.len();
+    let mut acc = [0.0; R];
+    for (column, &zj) in sym.chunks_exact(d).zip(z) {
+        let column = &column[i..i + R];
+        for r in 0..R {
+            acc[r] += column[r] * zj;
         }
     }
-    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in a_rest.iter().zip(b_rest) {
-        sum += x * y;
-    }
-    sum
+    qz[i..i + R].copy_from_slice(&acc);
 }
 
 /// The model file's form `{"Q": [[..]], "q": [..], "c": x}`.
@@ -454,11 +485,26 @@ mod tests {
     use crate::learn::svm::{SvmParams, fit};
     use rand::{RngExt, SeedableRng};
 
-    /// Up to `SEQUENTIAL_FORM_MAX` features the form is summed in index order
-    /// (bit for bit the order the quadratic maps' models were measured with);
-    /// beyond, the interleaved sums agree with it to rounding.
+    /// The products come row by row, `(i, j)` with `i <= j`, numbered from `d`.
     #[test]
-    fn form_sums_keep_the_order_of_small_maps() {
+    fn quartic_pairs_run_row_by_row() {
+        for d in 0..8 {
+            let mut expected = Vec::new();
+            for i in 0..d {
+                for j in i..d {
+                    expected.push((d + expected.len(), (i, j)));
+                }
+            }
+            assert_eq!(quartic_pairs(d).collect::<Vec<_>>(), expected, "d {d}");
+            assert_eq!(d + expected.len(), quartic_dim(d));
+        }
+    }
+
+    /// The form is summed row by row in index order, bit for bit, at every
+    /// size (the order the quadratic maps' models were measured with; the
+    /// quartic maps' former interleaved sums agreed with it to rounding).
+    #[test]
+    fn form_sums_keep_the_index_order() {
         let reference = |h: &Hypersurface, z: &[f64], grad: &mut [f64]| {
             let d = h.dim();
             let mut value = h.c;
@@ -483,19 +529,11 @@ mod tests {
             let h = Hypersurface::new(q_mat, q_vec, next()).unwrap();
             for _ in 0..20 {
                 let z: Vec<f64> = (0..d).map(|_| 3.0 * next()).collect();
-                let (mut g, mut g_ref) = ([0.0; MAX_FEATURES], [0.0; MAX_FEATURES]);
+                let (mut g, mut g_ref) = ([7.0; MAX_FEATURES], [0.0; MAX_FEATURES]);
                 let v = h.value_gradient(&z, &mut g);
                 let v_ref = reference(&h, &z, &mut g_ref);
-                if d <= SEQUENTIAL_FORM_MAX {
-                    assert_eq!(v.to_bits(), v_ref.to_bits(), "d {d}");
-                    assert_eq!(g[..d], g_ref[..d], "d {d}");
-                } else {
-                    let scale = 1.0 + v_ref.abs();
-                    assert!((v - v_ref).abs() <= 1e-12 * scale, "d {d}: {v} {v_ref}");
-                    for (a, b) in g[..d].iter().zip(&g_ref[..d]) {
-                        assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "d {d}: {a} {b}");
-                    }
-                }
+                assert_eq!(v.to_bits(), v_ref.to_bits(), "d {d}");
+                assert_eq!(g[..d], g_ref[..d], "d {d}");
             }
         }
     }

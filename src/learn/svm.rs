@@ -1304,7 +1304,7 @@ fn newton_system(data: &Data, theta: &[f64], m: &[f64], h: f64) -> (f64, Vec<f64
     let acc = chunked_vec_sum(data.n, 1 + q + packed, |r, acc| {
         let (obj, rest) = acc.split_at_mut(1);
         let (g, hess) = rest.split_at_mut(q);
-        let mut v = vec![1.0; q];
+        let mut block = OuterBlock::new(q);
         for i in r {
             let (l, dl) = huber(m[i], h);
             if dl == 0.0 {
@@ -1319,18 +1319,10 @@ fn newton_system(data: &Data, theta: &[f64], m: &[f64], h: f64) -> (f64, Vec<f64
             }
             g[p] += s;
             if dl > -1.0 {
-                let cw = c / h;
-                v[..p].copy_from_slice(x);
-                let mut k = 0;
-                for a in 0..q {
-                    let cva = cw * v[a];
-                    for &vb in &v[a..] {
-                        hess[k] += cva * vb;
-                        k += 1;
-                    }
-                }
+                block.push(c / h, x, hess);
             }
         }
+        block.flush(hess);
     });
     let mut obj = acc[0];
     let mut g = acc[1..1 + q].to_vec();
@@ -1347,6 +1339,87 @@ fn newton_system(data: &Data, theta: &[f64], m: &[f64], h: f64) -> (f64, Vec<f64
     let hb = &mut hess[p * q + p];
     *hb = hb.max(BIAS_CURVATURE_FLOOR * total_c / h);
     (obj, g, hess)
+}
+
+/// Samples whose terms `w vᵀv` (`v = (x, 1)`) [`newton_system`] adds to the
+/// packed upper triangle of its Hessian at once.
+const OUTER_BLOCK: usize = 4;
+
+/// Rank-one Hessian terms waiting to be added: up to [`OUTER_BLOCK`] of them
+/// go into the triangle in one pass, each entry receiving its terms in sample
+/// order, so the sums are the same numbers as one rank-one update after
+/// another, with a quarter of the passes over the triangle (407 × 407 for
+/// the quartic maps).
+struct OuterBlock {
+    /// `v` of each waiting sample, [`OUTER_BLOCK`] rows of `q`.
+    v: Vec<f64>,
+    /// Its weight `C_i / h`.
+    w: [f64; OUTER_BLOCK],
+    len: usize,
+    q: usize,
+}
+
+impl OuterBlock {
+    fn new(q: usize) -> Self {
+        Self {
+            v: vec![1.0; OUTER_BLOCK * q],
+            w: [0.0; OUTER_BLOCK],
+            len: 0,
+            q,
+        }
+    }
+
+    /// Queues `w vᵀv` for `v = (x, 1)`; a full block goes into `hess`.
+    fn push(&mut self, w: f64, x: &[f64], hess: &mut [f64]) {
+        let q = self.q;
+        self.v[self.len * q..self.len * q + x.len()].copy_from_slice(x);
+        self.w[self.len] = w;
+        self.len += 1;
+        if self.len == OUTER_BLOCK {
+            self.flush(hess);
+        }
+    }
+
+    /// Adds the waiting terms to `hess` (packed upper triangle by rows).
+    fn flush(&mut self, hess: &mut [f64]) {
+        let q = self.q;
+        let mut k = 0;
+        if self.len == OUTER_BLOCK {
+            let (v0, rest) = self.v.split_at(q);
+            let (v1, rest) = rest.split_at(q);
+            let (v2, v3) = rest.split_at(q);
+            let w = self.w;
+            for a in 0..q {
+                let (c0, c1, c2, c3) = (w[0] * v0[a], w[1] * v1[a], w[2] * v2[a], w[3] * v3[a]);
+                let n = q - a;
+                for ((((hk, &b0), &b1), &b2), &b3) in hess[k..k + n]
+                    .iter_mut()
+                    .zip(&v0[a..])
+                    .zip(&v1[a..])
+                    .zip(&v2[a..])
+                    .zip(&v3[a..])
+                {
+                    *hk = *hk + c0 * b0 + c1 * b1 + c2 * b2 + c3 * b3;
+                }
+                k += n;
+            }
+        } else {
+            for s in 0..self.len {
+                let v = &self.v[s * q..(s + 1) * q];
+                let w = self.w[s];
+                let mut k = 0;
+                for a in 0..q {
+                    let ca = w * v[a];
+                    let n = q - a;
+                    for (hk, &vb) in hess[k..k + n].iter_mut().zip(&v[a..]) {
+                        *hk += ca * vb;
+                    }
+                    k += n;
+                }
+            }
+        }
+        self.len = 0;
+    }
 }
 
 fn unpack(packed: &[f64], q: usize) -> Vec<f64> {
@@ -1493,26 +1566,60 @@ fn solve_spd(a: &[f64], g: &[f64], q: usize) -> Option<Vec<f64>> {
     None
 }
 
+/// Rows of a column that [`cholesky`] reduces together.
+const CHOLESKY_ROWS: usize = 8;
+
 /// Lower Cholesky factor of `A + shift·I`, or `None` if not positive definite.
+///
+/// Column by column (Crout): each entry is `a_ij − Σ_{k<j} l_ik l_jk` summed
+/// in `k` order, divided by `l_jj`, so every entry is the same number as in
+/// the row-by-row order; the rows below a diagonal are independent, and
+/// [`CHOLESKY_ROWS`] of them are reduced at once so that their sums do not
+/// wait on each other (the quartic maps' 407 × 407 Newton systems,
+/// `docs/method.md` section 9.1).
 fn cholesky(a: &[f64], q: usize, shift: f64) -> Option<Vec<f64>> {
     let mut l = vec![0.0; q * q];
-    for i in 0..q {
-        for j in 0..=i {
-            let mut s = a[i * q + j];
-            if i == j {
-                s += shift;
-            }
-            for k in 0..j {
-                s -= l[i * q + k] * l[j * q + k];
-            }
-            if i == j {
-                if s.is_nan() || s <= 0.0 {
-                    return None;
+    for j in 0..q {
+        let lj = &l[j * q..j * q + j];
+        let mut s = a[j * q + j] + shift;
+        for &x in lj {
+            s -= x * x;
+        }
+        if s.is_nan() || s <= 0.0 {
+            return None;
+        }
+        let ljj = s.sqrt();
+        l[j * q + j] = ljj;
+        let mut i = j + 1;
+        while i < q {
+            let rows = (q - i).min(CHOLESKY_ROWS);
+            let mut sums = [0.0; CHOLESKY_ROWS];
+            {
+                let (above, below) = l.split_at(i * q);
+                let lj = &above[j * q..j * q + j];
+                for (r, sum) in sums[..rows].iter_mut().enumerate() {
+                    *sum = a[(i + r) * q + j];
                 }
-                l[i * q + i] = s.sqrt();
-            } else {
-                l[i * q + j] = s / l[j * q + j];
+                if rows == CHOLESKY_ROWS {
+                    let li: [&[f64]; CHOLESKY_ROWS] =
+                        std::array::from_fn(|r| &below[r * q..r * q + j]);
+                    for (k, &x) in lj.iter().enumerate() {
+                        for r in 0..CHOLESKY_ROWS {
+                            sums[r] -= li[r][k] * x;
+                        }
+                    }
+                } else {
+                    for (r, sum) in sums[..rows].iter_mut().enumerate() {
+                        for (&y, &x) in below[r * q..r * q + j].iter().zip(lj) {
+                            *sum -= y * x;
+                        }
+                    }
+                }
             }
+            for (r, sum) in sums[..rows].iter().enumerate() {
+                l[(i + r) * q + j] = sum / ljj;
+            }
+            i += rows;
         }
     }
     Some(l)
@@ -1537,4 +1644,97 @@ fn cholesky_apply(l: &[f64], rhs: &[f64], q: usize) -> Vec<f64> {
         x[i] = s / l[i * q + i];
     }
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{RngExt, SeedableRng};
+
+    fn random_vec(rng: &mut rand_chacha::ChaCha8Rng, n: usize) -> Vec<f64> {
+        (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    /// The column-by-column factor is the row-by-row one bit for bit, at sizes
+    /// below, at and between multiples of `CHOLESKY_ROWS`, and both refuse the
+    /// same indefinite matrix.
+    #[test]
+    fn cholesky_matches_the_row_by_row_order() {
+        let reference = |a: &[f64], q: usize, shift: f64| -> Option<Vec<f64>> {
+            let mut l = vec![0.0; q * q];
+            for i in 0..q {
+                for j in 0..=i {
+                    let mut s = a[i * q + j];
+                    if i == j {
+                        s += shift;
+                    }
+                    for k in 0..j {
+                        s -= l[i * q + k] * l[j * q + k];
+                    }
+                    if i == j {
+                        if s.is_nan() || s <= 0.0 {
+                            return None;
+                        }
+                        l[i * q + i] = s.sqrt();
+                    } else {
+                        l[i * q + j] = s / l[j * q + j];
+                    }
+                }
+            }
+            Some(l)
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for q in [1, 2, 7, 8, 9, 16, 17, 29, 41] {
+            let b = random_vec(&mut rng, q * q);
+            let mut a = vec![0.0; q * q];
+            for i in 0..q {
+                for j in 0..q {
+                    a[i * q + j] = (0..q).map(|k| b[i * q + k] * b[j * q + k]).sum();
+                }
+            }
+            for shift in [1e-3, 0.5] {
+                let got = cholesky(&a, q, shift).expect("positive definite");
+                let want = reference(&a, q, shift).expect("positive definite");
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "q {q}, shift {shift}");
+            }
+            let mut indefinite = a.clone();
+            indefinite[(q - 1) * q + q - 1] = -1e3;
+            assert!(cholesky(&indefinite, q, 0.0).is_none(), "q {q}");
+            assert!(reference(&indefinite, q, 0.0).is_none(), "q {q}");
+        }
+    }
+
+    /// Blocks of `OUTER_BLOCK` rank-one terms, and the remainder, add to the
+    /// packed triangle exactly what one update after another adds.
+    #[test]
+    fn outer_blocks_add_the_terms_in_sample_order() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(12);
+        for (p, samples) in [(1, 3), (5, 4), (6, 9), (13, 11)] {
+            let q = p + 1;
+            let start = random_vec(&mut rng, q * (q + 1) / 2);
+            let xs: Vec<Vec<f64>> = (0..samples).map(|_| random_vec(&mut rng, p)).collect();
+            let ws = random_vec(&mut rng, samples);
+            let mut want = start.clone();
+            for (x, &w) in xs.iter().zip(&ws) {
+                let v: Vec<f64> = x.iter().copied().chain([1.0]).collect();
+                let mut k = 0;
+                for a in 0..q {
+                    let ca = w * v[a];
+                    for &vb in &v[a..] {
+                        want[k] += ca * vb;
+                        k += 1;
+                    }
+                }
+            }
+            let mut got = start;
+            let mut block = OuterBlock::new(q);
+            for (x, &w) in xs.iter().zip(&ws) {
+                block.push(w, x, &mut got);
+            }
+            block.flush(&mut got);
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&got), bits(&want), "p {p}, {samples} samples");
+        }
+    }
 }

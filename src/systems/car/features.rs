@@ -59,7 +59,7 @@ pub enum CarFeatures {
     /// single surface refitted each iteration against the states outside the
     /// current set, training seeds 1–8 covered 0.74–0.90 of the feasible
     /// states (the default 0.69–0.75) and the run spent 26–33 steps outside
-    /// `H >= 0` (51–54), at 6–13 times the training time (`docs/method.md`,
+    /// `H >= 0` (51–54), at 3–8 times the training time (`docs/method.md`,
     /// section 9.1).
     #[serde(rename = "polar-quartic")]
     PolarQuartic,

@@ -70,7 +70,7 @@ pub enum RobotFeatures {
     /// the irregular pair, with a single surface refitted each iteration
     /// against the states outside the current set, it covers 0.96 of the
     /// plain-feasible states where the oriented default covers 0.90, at
-    /// about twice the training time (`docs/method.md`, section 9.1).
+    /// 1.1–1.7 times the training time (`docs/method.md`, section 9.1).
     #[serde(rename = "oriented-quartic")]
     OrientedQuartic,
 }
