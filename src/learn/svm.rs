@@ -1385,12 +1385,13 @@ impl OuterBlock {
         let q = self.q;
         let mut k = 0;
         if self.len == OUTER_BLOCK {
+            // Destructuring ties the four-way sum below to OUTER_BLOCK.
+            let [w0, w1, w2, w3] = self.w;
             let (v0, rest) = self.v.split_at(q);
             let (v1, rest) = rest.split_at(q);
             let (v2, v3) = rest.split_at(q);
-            let w = self.w;
             for a in 0..q {
-                let (c0, c1, c2, c3) = (w[0] * v0[a], w[1] * v1[a], w[2] * v2[a], w[3] * v3[a]);
+                let (c0, c1, c2, c3) = (w0 * v0[a], w1 * v1[a], w2 * v2[a], w3 * v3[a]);
                 let n = q - a;
                 for ((((hk, &b0), &b1), &b2), &b3) in hess[k..k + n]
                     .iter_mut()

@@ -337,12 +337,7 @@ impl DrivingScenario {
         let r = &self.road;
         ck.positive("road.lane_width", r.lane_width)?;
         ck.at_least("road.lanes", r.lanes, 2)?;
-        ck.require(
-            r.lanes <= MAX_LANES,
-            "road.lanes",
-            r.lanes,
-            &format!("at most {MAX_LANES} lanes"),
-        )?;
+        ck.at_most("road.lanes", r.lanes, MAX_LANES)?;
         ck.finite("road.right_edge", r.right_edge)?;
         ck.positive("road.ego_half_width", r.ego_half_width)?;
         ck.require(
